@@ -37,7 +37,7 @@ $(STAMP): pyproject.toml examples/mini_raster/pyproject.toml
 	@touch $(STAMP)
 
 run: setup
-	$(BIN)/conformance run --renderer oracle,pyrender,mitsuba --out $(OUT) --jobs $(JOBS); \
+	$(BIN)/conformance run --renderer oracle,pyrender,mitsuba,mini --out $(OUT) --jobs $(JOBS); \
 	  status=$$?; \
 	  $(BIN)/conformance sweep --quick --out $(OUT)/sweep >/dev/null && $(BIN)/conformance report $(OUT) >/dev/null; \
 	  echo "report: $(OUT)/index.html"; exit $$status
