@@ -237,14 +237,20 @@ def rasterize_batch(
     offsets_fixed: NDArray[np.int64],
     bits: int = SUBPIXEL_BITS,
     top_left: bool = True,
-    chunk_samples: int = 1 << 22,
+    chunk_samples: int = 1 << 20,
 ) -> BatchFragments:
     """Rasterize T fixed-point triangles (T, 3, 2) together; same samples as the loop.
 
-    The literal form is :func:`rasterize_fixed`, one triangle at a time; this one pads
-    every triangle's bounding box to the largest in a chunk and evaluates all edge
-    functions at once. ``tests/oracle/test_raster.py`` checks that both cover exactly
-    the same samples with the same edge values.
+    The literal form is :func:`rasterize_fixed`, one triangle at a time over its bounding
+    box. This one walks rows: along a row of sample points (one triangle, one pixel row
+    y, one sample s) each edge function is linear in the pixel index x,
+    ``e(x) = A x + K`` with ``A = -dy 2^bits`` and ``K = dx (s_y - a_y) - dy (o_x - a_x)``,
+    so the x that pass ``e - bias >= 0`` form an interval whose end is one exact integer
+    division; the row's covered span is the intersection of the three intervals and the
+    bounding box, and only covered samples are generated. The edge values are then
+    evaluated at those samples, as the literal form does. ``chunk_samples`` bounds how
+    many rows are handled at once (memory). ``tests/oracle/test_raster.py`` checks that
+    both forms cover exactly the same samples with the same edge values.
     """
     v = np.asarray(v, dtype=np.int64).reshape(-1, 3, 2)
     area = edge_function(v[:, 0], v[:, 1], v[:, 2])
@@ -257,53 +263,53 @@ def rasterize_batch(
     y0 = np.maximum(0, v[..., 1].min(axis=1) >> bits)
     y1 = np.minimum(height - 1, v[..., 1].max(axis=1) >> bits)
     live = np.nonzero((area > 0) & (x0 <= x1) & (y0 <= y1))[0]
-    edges = ((1, 2), (2, 0), (0, 1))
-    one = 1 << bits
     n_s = len(offsets_fixed)
+    rows = (y1 - y0 + 1)[live] * n_s  # (triangle, pixel row, sample) rows per live triangle
     out: list[tuple[NDArray, ...]] = []
-    if len(live):
-        bw = (x1 - x0 + 1)[live]
-        bh = (y1 - y0 + 1)[live]
-        order = live[np.argsort(bw * bh, kind="stable")]  # similar sizes share padding
-        start = 0
-        while start < len(order):
-            gw, gh = int((x1 - x0 + 1)[order[start]]), int((y1 - y0 + 1)[order[start]])
-            stop = start + 1
-            while stop < len(order):  # grow the chunk while the padded grid stays bounded
-                t = order[stop]
-                nw, nh = max(gw, int(x1[t] - x0[t] + 1)), max(gh, int(y1[t] - y0[t] + 1))
-                if (stop - start + 1) * nw * nh * n_s > chunk_samples:
-                    break
-                gw, gh, stop = nw, nh, stop + 1
-            ts = order[start:stop]
-            start = stop
-            gx, gy = np.meshgrid(np.arange(gw), np.arange(gh), indexing="xy")
-            px = x0[ts, None] + gx.ravel()[None, :]  # (c, P)
-            py = y0[ts, None] + gy.ravel()[None, :]
-            ok_pix = (px <= x1[ts, None]) & (py <= y1[ts, None])
-            sx = px[..., None] * one + offsets_fixed[:, 0]  # (c, P, S)
-            sy = py[..., None] * one + offsets_fixed[:, 1]
-            vt = v[ts]
-            inside = np.broadcast_to(ok_pix[..., None], sx.shape).copy()
-            es = []
-            for a, b in edges:
-                ax, ay = vt[:, a, 0, None, None], vt[:, a, 1, None, None]
-                dx = (vt[:, b, 0] - vt[:, a, 0])[:, None, None]
-                dy = (vt[:, b, 1] - vt[:, a, 1])[:, None, None]
-                e = dx * (sy - ay) - dy * (sx - ax)
-                if top_left:
-                    tl = ((dy == 0) & (dx < 0)) | (dy < 0)
-                    inside &= e - np.where(tl, 0, 1) >= 0
-                else:
-                    inside &= e >= 0
-                es.append(e)
-            c, p, s = np.nonzero(inside)
-            out.append((ts[c], px[c, p], py[c, p], s, np.stack([e[c, p, s] for e in es], -1)))
+    start = 0
+    while start < len(live):  # chunks of whole triangles holding at most chunk_samples rows
+        ends = np.cumsum(rows[start:])
+        stop = start + max(1, int(np.searchsorted(ends, chunk_samples, side="right")))
+        out.append(_row_spans(v, live[start:stop], rows[start:stop], x0, x1, y0, offsets_fixed, bits, top_left))
+        start = stop
     if not out:
         z = np.zeros(0, np.int64)
         return BatchFragments(z, z, z, z, np.zeros((0, 3), np.int64), area, swapped)
     cat = [np.concatenate(parts) for parts in zip(*out, strict=True)]
     return BatchFragments(cat[0], cat[1], cat[2], cat[3], cat[4], area, swapped)
+
+
+def _row_spans(v: NDArray, ts: NDArray, rows: NDArray, x0: NDArray, x1: NDArray, y0: NDArray,
+               offsets_fixed: NDArray, bits: int, top_left: bool) -> tuple[NDArray, ...]:
+    """The covered samples of triangles ``ts`` (counterclockwise, fixed point), row by row."""
+    one = 1 << bits
+    n_s = len(offsets_fixed)
+    rt = np.repeat(ts, rows)  # the triangle of each row
+    k = np.arange(len(rt)) - np.repeat(np.cumsum(rows) - rows, rows)
+    ry, rs = y0[rt] + k // n_s, k % n_s
+    sy = ry * one + offsets_fixed[rs, 1]
+    ox = offsets_fixed[rs, 0]
+    lo, hi = x0[rt], x1[rt]
+    lines = []
+    for a, b in ((1, 2), (2, 0), (0, 1)):  # e[:, i] is the edge opposite vertex i
+        ax, ay = v[rt, a, 0], v[rt, a, 1]
+        dx, dy = v[rt, b, 0] - ax, v[rt, b, 1] - ay
+        slope = -dy * one
+        icept = dx * (sy - ay) - dy * (ox - ax)
+        bias = np.where(((dy == 0) & (dx < 0)) | (dy < 0), 0, 1) if top_left else 0
+        need = bias - icept  # covered where slope * x >= need
+        up, down = slope > 0, slope < 0
+        lo = np.where(up, np.maximum(lo, -(-need // np.where(up, slope, 1))), lo)  # ceil(need / slope)
+        hi = np.where(down, np.minimum(hi, -need // np.where(down, -slope, 1)), hi)  # floor(need / slope)
+        hi = np.where((slope == 0) & (need > 0), lo - 1, hi)  # an edge parallel to the row, row outside
+        lines.append((slope, icept))
+    n = np.maximum(hi - lo + 1, 0)
+    (nz,) = np.nonzero(n)
+    cnt = n[nz]
+    idx = np.repeat(nz, cnt)
+    x = lo[idx] + np.arange(len(idx)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    e = np.stack([slope[idx] * x + icept[idx] for slope, icept in lines], -1)
+    return rt[idx], x, ry[idx], rs[idx], e
 
 
 def offsets_to_fixed(offsets: ArrayLike, bits: int = SUBPIXEL_BITS) -> NDArray[np.int64]:
