@@ -69,6 +69,7 @@ from numpy.typing import NDArray
 from conformance import metrics
 from conformance.scene import SceneError, SceneFile, load_scene, scene_names
 from oracle import camera as cam
+from oracle.raster import analytic_coverage_fast
 from oracle.scene import Scene
 from oracle.signal import downsample_filtered, resample_matrix
 
@@ -148,57 +149,10 @@ def lanczos_downsample(img: NDArray, factor: int, a: int = LANCZOS_A) -> NDArray
     return downsample_filtered(img, factor, "lanczos3")
 
 
-def _clamp_mean(ta: NDArray, tb: NDArray) -> NDArray:
-    """Mean of clamp(t, 0, 1) over t uniform in [ta, tb] (either order), exactly."""
-
-    def prim(t: NDArray) -> NDArray:  # antiderivative of clamp(t, 0, 1)
-        return np.where(t <= 0, 0.0, np.where(t >= 1, t - 0.5, 0.5 * t * t))
-
-    d = tb - ta
-    lo, hi = np.minimum(ta, tb), np.maximum(ta, tb)
-    general = (prim(tb) - prim(ta)) / np.where(d == 0, 1.0, d)
-    mid = np.clip(0.5 * (ta + tb), 0.0, 1.0)
-    flat = (hi <= 0) | (lo >= 1) | ((lo >= 0) & (hi <= 1)) | (np.abs(d) < 1e-12)
-    return np.where(flat, np.where(hi <= 0, 0.0, np.where(lo >= 1, 1.0, mid)), general)
-
-
-def exact_coverage(tri: NDArray, width: int, height: int) -> NDArray[np.float64]:
-    """Exact area of a triangle in every pixel: (height, width), row 0 at the top.
-
-    Same result as :func:`oracle.raster.analytic_coverage` (tested equal), vectorized:
-    by Green's theorem the area of polygon-and-pixel is ``-sum_edges int chi(x)
-    clamp(y(x) - y0, 0, 1) dx`` (signed by the edge's direction in x) for a
-    counterclockwise polygon and the pixel [x0, x0+1] x [y0, y0+1]; each edge's integral
-    over a pixel column is the column's x-overlap times the mean of a clamped linear
-    function (:func:`_clamp_mean`), in closed form. Screen space y up, unsnapped.
-    """
-    t = np.asarray(tri, dtype=np.float64).reshape(3, 2)
-    out = np.zeros((height, width))
-    cross = (t[1, 0] - t[0, 0]) * (t[2, 1] - t[0, 1]) - (t[1, 1] - t[0, 1]) * (t[2, 0] - t[0, 0])
-    if cross == 0:
-        return out
-    x0, x1 = max(0, int(np.floor(t[:, 0].min()))), min(width - 1, int(np.ceil(t[:, 0].max())) - 1)
-    y0, y1 = max(0, int(np.floor(t[:, 1].min()))), min(height - 1, int(np.ceil(t[:, 1].max())) - 1)
-    if x0 > x1 or y0 > y1:
-        return out
-    cols = np.arange(x0, x1 + 1, dtype=np.float64)[None, :]  # (1, nx)
-    rows = np.arange(y0, y1 + 1, dtype=np.float64)[:, None]  # (ny, 1)
-    acc = np.zeros((y1 - y0 + 1, x1 - x0 + 1))
-    for i in range(3):
-        (xa, ya), (xb, yb) = t[i], t[(i + 1) % 3]
-        if xa == xb:
-            continue
-        lo = np.maximum(cols, min(xa, xb))
-        hi = np.minimum(cols + 1.0, max(xa, xb))
-        width_x = np.maximum(hi - lo, 0.0)
-        m = (yb - ya) / (xb - xa)
-        ylo, yhi = ya + m * (lo - xa), ya + m * (hi - xa)
-        acc += np.sign(xb - xa) * width_x * _clamp_mean(ylo - rows, yhi - rows)
-    acc *= -np.sign(cross)
-    # below the triangle's lowest row the clamp is 1 for every edge, which sums to 0: the
-    # bounding box is exact. Rows are y up: row y lives at out[height - 1 - y].
-    out[height - 1 - y1:height - y0, x0:x1 + 1] = np.clip(acc, 0.0, 1.0)[::-1]
-    return out
+#: The exact area of a triangle in every pixel (H, W): the closed form of
+#: :func:`oracle.raster.analytic_coverage`, now in the oracle as
+#: :func:`oracle.raster.analytic_coverage_fast` (tested equal to the polygon clipping there).
+exact_coverage = analytic_coverage_fast
 
 
 def _flat_color(scene: Scene) -> NDArray | None:

@@ -69,15 +69,16 @@ def barycentric_areas(
     return aa / total, ab / total, ac / total
 
 
-def interpolate(bary: ArrayLike, values: ArrayLike) -> Array:
+def interpolate(bary: ArrayLike, values: ArrayLike, dtype: type | np.dtype = np.float64) -> Array:
     """Interpolate vertex values, seed "Linear interpolate values at vertices":
     ``V = alpha V_A + beta V_B + gamma V_C``.
 
     ``bary`` is (..., 3); ``values`` is (3, ...) per-vertex attributes (positions,
     texture coordinates, colors, normals, depth, ...), or (..., 3, k) per fragment.
+    ``dtype`` is the arithmetic (float64; float32 to measure what a float32 pipeline loses).
     """
-    b = np.asarray(bary, dtype=np.float64)
-    v = np.asarray(values, dtype=np.float64)
+    b = np.asarray(bary, dtype=dtype)
+    v = np.asarray(values, dtype=dtype)
     if v.ndim >= 2 and v.shape[:-1] == b.shape:
         return np.einsum("...i,...ik->...k", b, v)
     return np.tensordot(b, v, axes=([-1], [0]))
@@ -129,7 +130,7 @@ def perspective_correct_derivatives(
     return a / b, (ax * b - a * bx) / b**2, (ay * b - a * by) / b**2
 
 
-def perspective_correct(bary: ArrayLike, w: ArrayLike) -> Array:
+def perspective_correct(bary: ArrayLike, w: ArrayLike, dtype: type | np.dtype = np.float64) -> Array:
     """Perspective-correct barycentrics from screen-space ones and clip w.
 
     OpenGL 4.6 equation 14.9: ``f = (a f_a / w_a + b f_b / w_b + c f_c / w_c) /
@@ -138,11 +139,13 @@ def perspective_correct(bary: ArrayLike, w: ArrayLike) -> Array:
     (hard case 19): w = (1, 1, 10) at the screen centroid gives the far vertex
     ``(1/30) / (1/3 + 1/3 + 1/30) = 0.0476``, not 1/3.
 
+    ``dtype`` is the arithmetic (float64; float32 to measure what a float32 pipeline loses).
+
     >>> [round(float(v), 4) for v in perspective_correct([1/3, 1/3, 1/3], [1, 1, 10])]
     [0.4762, 0.4762, 0.0476]
     """
-    b = np.asarray(bary, dtype=np.float64)
-    w = np.asarray(w, dtype=np.float64)
+    b = np.asarray(bary, dtype=dtype)
+    w = np.asarray(w, dtype=dtype)
     if np.any(w <= 0):
         raise ValueError("perspective_correct: clip w must be > 0 (clip before the divide)")
     q = b / w

@@ -431,3 +431,169 @@ def depth_test_less(z: NDArray, zbuffer: NDArray) -> NDArray[np.bool_]:
     depth is comparing between each sampling points, not pixel").
     """
     return z < zbuffer
+
+
+# --------------------------------------------------------------------------- appended
+def _clamp_mean(ta: NDArray, tb: NDArray) -> NDArray:
+    """Mean of clamp(t, 0, 1) over t uniform in [ta, tb] (either order), exactly."""
+
+    def prim(t: NDArray) -> NDArray:  # antiderivative of clamp(t, 0, 1)
+        return np.where(t <= 0, 0.0, np.where(t >= 1, t - 0.5, 0.5 * t * t))
+
+    d = tb - ta
+    lo, hi = np.minimum(ta, tb), np.maximum(ta, tb)
+    general = (prim(tb) - prim(ta)) / np.where(d == 0, 1.0, d)
+    mid = np.clip(0.5 * (ta + tb), 0.0, 1.0)
+    # a segment that stays on one linear piece of the clamp: its mean is the value at its
+    # midpoint, and the difference quotient above would only add rounding (or divide by 0)
+    flat = (hi <= 0) | (lo >= 1) | ((lo >= 0) & (hi <= 1)) | (np.abs(d) < 1e-12)
+    return np.where(flat, np.where(hi <= 0, 0.0, np.where(lo >= 1, 1.0, mid)), general)
+
+
+def analytic_coverage_fast(tri_xy: ArrayLike, width: int, height: int) -> NDArray[np.float64]:
+    """Exact area of triangle-and-pixel for every pixel, (H, W) image-row order: the fast,
+    vectorized form of :func:`analytic_coverage` (seed "Antialiasing by averaging values in
+    pixel area"), equal to it up to float64 rounding (``tests/oracle/test_raster.py``).
+
+    By Green's theorem the area of polygon-and-pixel is ``-sum_edges int chi(x)
+    clamp(y(x) - y0, 0, 1) dx`` (signed by the edge's direction in x) for a
+    counterclockwise polygon and the pixel ``[x0, x0 + 1] x [y0, y0 + 1]``; each edge's
+    integral over a pixel column is the column's x-overlap times the mean of a clamped
+    linear function, in closed form. Screen space y up, on the unsnapped triangle.
+    """
+    t = np.asarray(tri_xy, dtype=np.float64).reshape(3, 2)
+    if not np.all(np.isfinite(t)):
+        raise ValueError("analytic_coverage_fast: triangle vertices must be finite")
+    out = np.zeros((height, width))
+    cross = (t[1, 0] - t[0, 0]) * (t[2, 1] - t[0, 1]) - (t[1, 1] - t[0, 1]) * (t[2, 0] - t[0, 0])
+    if cross == 0:
+        return out
+    x0, x1 = max(0, int(np.floor(t[:, 0].min()))), min(width - 1, int(np.ceil(t[:, 0].max())) - 1)
+    y0, y1 = max(0, int(np.floor(t[:, 1].min()))), min(height - 1, int(np.ceil(t[:, 1].max())) - 1)
+    if x0 > x1 or y0 > y1:
+        return out
+    cols = np.arange(x0, x1 + 1, dtype=np.float64)[None, :]  # (1, nx)
+    rows = np.arange(y0, y1 + 1, dtype=np.float64)[:, None]  # (ny, 1)
+    acc = np.zeros((y1 - y0 + 1, x1 - x0 + 1))
+    for i in range(3):
+        (xa, ya), (xb, yb) = t[i], t[(i + 1) % 3]
+        if xa == xb:  # a vertical edge bounds no area under itself
+            continue
+        lo = np.maximum(cols, min(xa, xb))
+        hi = np.minimum(cols + 1.0, max(xa, xb))
+        width_x = np.maximum(hi - lo, 0.0)
+        m = (yb - ya) / (xb - xa)
+        ylo, yhi = ya + m * (lo - xa), ya + m * (hi - xa)
+        acc += np.sign(xb - xa) * width_x * _clamp_mean(ylo - rows, yhi - rows)
+    acc *= -np.sign(cross)
+    # below the triangle's lowest row the clamp is 1 for every edge, which sums to 0: the
+    # bounding box is exact. Rows are y up: row y lives at out[height - 1 - y].
+    out[height - 1 - y1:height - y0, x0:x1 + 1] = np.clip(acc, 0.0, 1.0)[::-1]
+    return out
+
+
+@dataclass(frozen=True)
+class FloatFragments:
+    """Pixel centers covered by triangles under :func:`rasterize_float`.
+
+    ``tri``: which triangle; ``x``, ``y``: pixel indices (y up); ``e``: (n, 3) edge values
+    in the working dtype, in the triangle's rasterized (counterclockwise) order;
+    ``area2``: (T,) twice the absolute area in that dtype; ``swapped``: (T,) whether
+    vertices 1 and 2 were swapped.
+    """
+
+    tri: NDArray[np.int64]
+    x: NDArray[np.int64]
+    y: NDArray[np.int64]
+    e: NDArray[np.floating]
+    area2: NDArray[np.floating]
+    swapped: NDArray[np.bool_]
+
+    @property
+    def barycentric(self) -> NDArray[np.floating]:
+        """Screen-space barycentrics ``e_i / (e_0 + e_1 + e_2)`` (n, 3), in the working dtype
+        (the sum, not ``area2``: what a float rasterizer without exact arithmetic divides by)."""
+        return self.e / np.sum(self.e, axis=-1, keepdims=True)
+
+
+def rasterize_float(
+    tri_xy: ArrayLike,
+    width: int,
+    height: int,
+    dtype: type | np.dtype = np.float32,
+    top_left: bool = False,
+    chunk_samples: int = 1 << 22,
+) -> FloatFragments:
+    """Point-sample T triangles (T, 3, 2) with floating-point edge functions in ``dtype``.
+
+    What a naive renderer does, for measuring the oracle's exact fixed-point raster against
+    it: seed "Triangle rasterization" (``image[x, y] = inside(tri, x + 0.5, y + 0.5)``, "use
+    three cross products"), with the vertices and the pixel centers rounded to ``dtype``
+    and every edge function ``(B - A) x (P - A)`` computed in it (NumPy keeps float32
+    arithmetic in float32, without fused multiply-add). No snapping. A sample is inside when
+    all three values are ``>= 0`` (``top_left=False``: a sample on a shared edge is covered
+    by both triangles) or, with ``top_left=True``, ``> 0`` or ``== 0`` on a top or left edge
+    (D3D11 3.4.2.1, as :func:`is_top_left`). A triangle whose ``dtype`` area is 0 covers
+    nothing; clockwise ones are swapped to counterclockwise as in :func:`rasterize_batch`.
+    Screen y up; fragments as :class:`FloatFragments`.
+    """
+    dt = np.dtype(dtype)
+    if dt.kind != "f":
+        raise ValueError(f"rasterize_float: dtype must be a floating type, got {dt}")
+    t64 = np.asarray(tri_xy, dtype=np.float64).reshape(-1, 3, 2)
+    if not np.all(np.isfinite(t64)):
+        raise ValueError("rasterize_float: triangle vertices must be finite")
+    v = t64.astype(dt)
+    area = edge_function(v[:, 0], v[:, 1], v[:, 2])
+    swapped = area < 0
+    v = v.copy()
+    v[swapped] = v[swapped][:, [0, 2, 1]]
+    area = np.abs(area)
+    # the box only bounds the search; pixel centers outside the triangle fail the test anyway
+    vx, vy = v[..., 0].astype(np.float64), v[..., 1].astype(np.float64)
+    x0 = np.maximum(0, np.floor(vx.min(axis=1) - 0.5)).astype(np.int64)
+    x1 = np.minimum(width - 1, np.ceil(vx.max(axis=1) - 0.5)).astype(np.int64)
+    y0 = np.maximum(0, np.floor(vy.min(axis=1) - 0.5)).astype(np.int64)
+    y1 = np.minimum(height - 1, np.ceil(vy.max(axis=1) - 0.5)).astype(np.int64)
+    live = np.nonzero((area > 0) & (x0 <= x1) & (y0 <= y1))[0]
+    half = dt.type(0.5)
+    out: list[tuple[NDArray, ...]] = []
+    bw, bh = x1 - x0 + 1, y1 - y0 + 1
+    order = live[np.argsort((bw * bh)[live], kind="stable")]  # similar sizes share padding
+    start = 0
+    while start < len(order):
+        gw, gh = int(bw[order[start]]), int(bh[order[start]])
+        stop = start + 1
+        while stop < len(order):
+            k = order[stop]
+            nw, nh = max(gw, int(bw[k])), max(gh, int(bh[k]))
+            if (stop - start + 1) * nw * nh > chunk_samples:
+                break
+            gw, gh, stop = nw, nh, stop + 1
+        ts = order[start:stop]
+        start = stop
+        gx, gy = np.meshgrid(np.arange(gw), np.arange(gh), indexing="xy")
+        px = x0[ts, None] + gx.ravel()[None, :]  # (c, P)
+        py = y0[ts, None] + gy.ravel()[None, :]
+        inside = (px <= x1[ts, None]) & (py <= y1[ts, None])
+        sx, sy = px.astype(dt) + half, py.astype(dt) + half
+        vt = v[ts]
+        es = []
+        for a, b in ((1, 2), (2, 0), (0, 1)):
+            ax, ay = vt[:, a, 0, None], vt[:, a, 1, None]
+            dx, dy = (vt[:, b, 0] - vt[:, a, 0])[:, None], (vt[:, b, 1] - vt[:, a, 1])[:, None]
+            e = dx * (sy - ay) - dy * (sx - ax)
+            if top_left:
+                tl = ((dy == 0) & (dx < 0)) | (dy < 0)
+                inside &= (e > 0) | ((e == 0) & tl)
+            else:
+                inside &= e >= 0
+            es.append(e)
+        c, p = np.nonzero(inside)
+        out.append((ts[c], px[c, p], py[c, p], np.stack([e[c, p] for e in es], -1)))
+    if not out:
+        z = np.zeros(0, np.int64)
+        return FloatFragments(z, z, z, np.zeros((0, 3), dt), area, swapped)
+    cat = [np.concatenate(parts) for parts in zip(*out, strict=True)]
+    return FloatFragments(cat[0].astype(np.int64), cat[1].astype(np.int64), cat[2].astype(np.int64), cat[3],
+                          area, swapped)

@@ -116,3 +116,26 @@ def test_affine_derivatives_are_constant_when_w_is_equal():
     _, dx, dy = I.perspective_correct_derivatives([0.2, 0.3, 0.5], tri, [2.0, 2.0, 2.0], uv)
     np.testing.assert_allclose(dx, [0.1, 0.0], atol=1e-15)
     np.testing.assert_allclose(dy, [0.0, 0.1], atol=1e-15)
+
+
+def test_float32_interpolation_is_float32_and_within_its_rounding():
+    """``dtype=float32`` computes in float32 (the result's type) and stays within a few
+    float32 ulps of the exact rational value of hard case 19 and of an attribute
+    interpolation; the default stays float64 (exact to ~1e-16 here)."""
+    from fractions import Fraction
+
+    bary, w = [1 / 3, 1 / 3, 1 / 3], [1.0, 1.0, 10.0]
+    q = [Fraction(b) / Fraction(x) for b, x in zip(bary, w, strict=True)]
+    exact = [float(x / sum(q)) for x in q]
+    f32 = I.perspective_correct(bary, w, dtype=np.float32)
+    assert f32.dtype == np.float32 and I.perspective_correct(bary, w).dtype == np.float64
+    np.testing.assert_allclose(f32, exact, rtol=4 * np.finfo(np.float32).eps)
+    np.testing.assert_allclose(I.perspective_correct(bary, w), exact, rtol=4 * np.finfo(np.float64).eps)
+    vals = np.array([[990.0], [990.5], [991.0]])
+    b = np.array([0.2, 0.3, 0.5])
+    want = float(sum(Fraction(float(x)) * Fraction(float(v)) for x, v in zip(b, vals[:, 0], strict=True)))
+    got32 = I.interpolate(b, vals, dtype=np.float32)
+    assert got32.dtype == np.float32
+    # float32 spacing at 990 is 6.1e-5: a depth difference of 1e-4 there is two ulps
+    assert abs(float(got32[0]) - want) <= 3 * np.spacing(np.float32(990.0))
+    assert abs(float(I.interpolate(b, vals)[0]) - want) <= 1e-12

@@ -173,3 +173,96 @@ def test_batched_rasterizer_equals_the_triangle_loop(tris, samples):
                         strict=True)
             assert batch.swapped[t] == (f.order != (0, 1, 2)) and batch.area2[t] == f.area2
     assert got == sorted(want)
+
+
+# ------------------------------------------------------------------ appended: fast analytic, float raster
+_HARD_TRIANGLES = [
+    [[0.5, 1.0], [9.5, 1.0], [5.0, 7.0]],  # a horizontal edge
+    [[2.0, 0.0], [2.0, 6.0], [9.0, 3.3]],  # a vertical edge on a pixel boundary
+    [[1.0, 1.0], [9.0, 5.0], [3.0, 7.0]],  # vertices on pixel corners, edges through corners
+    [[0.0, 0.0], [8.0, 8.0], [0.0, 8.0]],  # the diagonal through every corner it passes
+    [[-3.0, 2.2], [15.0, 2.21], [-3.0, 2.205]],  # a sliver 0.01 px thick, off screen at both ends
+    [[0.3, 0.3], [11.7, 0.3001], [0.3, 0.31]],  # a sliver along a row
+    [[5.0, 5.0], [5.5, 5.0], [5.0, 5.5]],  # inside one pixel
+    [[4.0, 3.0], [4.0, 3.0], [9.0, 6.0]],  # zero area
+    [[9.5, 1.0], [0.5, 1.0], [5.0, 7.0]],  # clockwise
+    [[-40.0, -30.0], [60.0, -20.0], [6.0, 50.0]],  # covers the whole screen
+]
+
+
+def test_analytic_coverage_fast_equals_the_polygon_clipping_form():
+    """The closed form (Green's theorem per column) against the literal per-pixel polygon
+    clipping on random triangles and on the hard ones: slivers, edges along pixel
+    boundaries and through pixel corners, degenerate, clockwise, larger than the screen."""
+    rng = np.random.default_rng(7)
+    tris = [rng.uniform(-4, 22, (3, 2)) for _ in range(40)]
+    tris += [rng.integers(-2, 20, (3, 2)).astype(float) for _ in range(20)]  # corners only
+    tris += [np.array(t, dtype=float) for t in _HARD_TRIANGLES]
+    for tri in tris:
+        fast = R.analytic_coverage_fast(tri, 17, 13)
+        np.testing.assert_allclose(fast, R.analytic_coverage(tri, 17, 13), atol=1e-12, err_msg=str(tri))
+    with pytest.raises(ValueError, match="finite"):
+        R.analytic_coverage_fast([[0, 0], [1, np.nan], [0, 1]], 4, 4)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.tuples(pt, pt, pt), min_size=1, max_size=10))
+def test_float64_raster_on_snapped_vertices_is_the_fixed_point_raster(tris):
+    """On vertices already on the 8-bit subpixel grid every float64 edge function is exact
+    (coordinates of < 14 bits, products of < 28), so with the top-left rule the float
+    rasterizer covers the same pixel centers as the integer one, with the same edge values."""
+    v = R.snap(np.array(tris, dtype=float).reshape(-1, 3, 2))
+    fixed = R.rasterize_batch(v, 32, 32, R.offsets_to_fixed(R.sample_offsets("point")))
+    flt = R.rasterize_float(v / 256.0, 32, 32, np.float64, top_left=True, chunk_samples=300)
+    want = sorted(zip(fixed.tri.tolist(), fixed.x.tolist(), fixed.y.tolist(),
+                      map(tuple, (fixed.e / 65536.0).tolist()), strict=True))
+    got = sorted(zip(flt.tri.tolist(), flt.x.tolist(), flt.y.tolist(), map(tuple, flt.e.tolist()), strict=True))
+    assert got == want
+    assert np.array_equal(flt.swapped, fixed.swapped)
+
+
+def test_float_raster_inclusive_rule_covers_shared_edge_samples_twice():
+    """A 5x5 square split along its diagonal: the 5 pixel centers (i + 1/2, i + 1/2) lie on
+    the shared edge; ``e >= 0`` covers them twice, the top-left rule once (D3D11 3.4.2.1)."""
+    tris = np.array([[[0, 0], [5, 0], [5, 5]], [[0, 5], [0, 0], [5, 5]]], dtype=float)
+    for dtype in (np.float32, np.float64):
+        for top_left, twice in ((False, 5), (True, 0)):
+            f = R.rasterize_float(tris, 5, 5, dtype, top_left=top_left)
+            count = np.zeros((5, 5), int)
+            np.add.at(count, (f.y, f.x), 1)
+            assert (count == 2).sum() == twice and (count >= 1).all()
+            assert f.e.dtype == np.dtype(dtype)
+            np.testing.assert_allclose(f.barycentric.sum(axis=1), 1.0, rtol=1e-6)
+
+
+def test_float32_edge_functions_misclassify_samples_near_an_edge():
+    """A pixel center 1e-8..1e-6 px from an edge whose vertices float32 cannot hold: the
+    exact answer (rational arithmetic on the float64 inputs) is what float64 gives, and
+    float32 gets a good part of them wrong (measured 31%; its spacing near 10 px is ~1e-6 px)."""
+    rng = np.random.default_rng(3)
+    p = np.array([10.5, 10.5])
+    tris, exact = [], []
+    for _ in range(200):
+        th = rng.uniform(0, 2 * np.pi)
+        u, n = np.array([np.cos(th), np.sin(th)]), np.array([-np.sin(th), np.cos(th)])
+        d = rng.choice([-1, 1]) * 10 ** rng.uniform(-8, -6)
+        a, b, c = p - 7.3 * u + d * n, p + 9.1 * u + d * n, p - 5.0 * n
+        tri = np.array([a, b, c])
+        tris.append(tri)
+        fa, fb, fc, fp = ([Fraction(float(x)) for x in q] for q in (a, b, c, p))
+
+        def edge(s, t, q):
+            return (t[0] - s[0]) * (q[1] - s[1]) - (t[1] - s[1]) * (q[0] - s[0])
+        area = edge(fa, fb, fc)
+        es = [edge(fb, fc, fp), edge(fc, fa, fp), edge(fa, fb, fp)]
+        exact.append(all(e * area > 0 for e in es))
+    exact = np.array(exact)
+    assert 0 < exact.sum() < len(exact)
+
+    def covered(dtype):
+        f = R.rasterize_float(np.array(tris), 24, 24, dtype)
+        hit = np.zeros(len(tris), bool)
+        hit[f.tri[(f.x == 10) & (f.y == 10)]] = True
+        return hit
+    assert np.array_equal(covered(np.float64), exact)
+    assert (covered(np.float32) != exact).mean() > 0.2
