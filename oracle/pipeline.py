@@ -155,6 +155,7 @@ class _Fragments:
     weights: NDArray[np.float64]  # (n, 3, 3) raster vertices as weights of source vertices
     uv: NDArray[np.float64] | None = None  # (n, 2) texture coordinates, when textured
     duv: NDArray[np.float64] | None = None  # (n, 4) du/dx, dv/dx, du/dy, dv/dy (uv units per pixel)
+    normal: NDArray[np.float64] | None = None  # (n, 3) interpolated vertex normal, normalized
 
 
 def _texture_coords(mesh: Mesh, fr: _Fragments) -> None:
@@ -202,7 +203,7 @@ def _shade_mesh(scene: Scene, mesh: Mesh, md: _MeshData, fr: _Fragments, sampler
         vcol = _shade_blinn_phong(scene, mat, md.world, md.normals, shadows)
         return interp(vcol)
     pos = interp(md.world)
-    n = normalize(interp(md.normals))  # seed: "Barycentric interpolation ... should normalize"
+    n = fr.normal if fr.normal is not None else normalize(interp(md.normals))  # seed: "... should normalize"
     if mat.bump is not None or mat.normal_map is not None:
         n = _detail_normal(mesh, md, fr, n)
     if mat.solid is not None:
@@ -289,6 +290,8 @@ def screen_barycentric(p: NDArray, tri: NDArray) -> NDArray:
     a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
     area2 = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
     flat = area2 == 0.0
+    if not flat.any():  # the usual case: no masked copies
+        return np.stack(barycentric(p, a, b, c), axis=-1)
     out = np.full((len(p), 3), 1.0 / 3.0)  # zero-area in float, not once snapped: its centroid
     ok = ~flat
     if ok.any():
@@ -300,6 +303,29 @@ def _sample_depth(p: NDArray, tri: NDArray, d: NDArray) -> NDArray:
     """Window depth at samples: linear in screen space, ``z = sum(lambda_i d_i)``."""
     lam = screen_barycentric(p, tri)
     return lam[:, 0] * d[:, 0] + lam[:, 1] * d[:, 1] + lam[:, 2] * d[:, 2]
+
+
+def _sample_depth_batch(screen: NDArray, depth: NDArray, tri: NDArray, x: NDArray, y: NDArray) -> NDArray:
+    """:func:`_sample_depth` for fragments of many triangles: the same arithmetic, with the
+    per-triangle terms of :func:`oracle.interpolate.barycentric` (vertex differences and
+    denominators) computed once per triangle and gathered, not once per fragment. Bit-for-bit
+    equal to the literal form (tested): each fragment sees the same operations on the same
+    float64 values.
+
+    ``screen`` (T, 3, 2) exact window positions, ``depth`` (T, 3) window depths, ``tri`` (n,)
+    the triangle of each fragment, ``x``, ``y`` (n,) its sample position in pixels.
+    """
+    a, b, c = screen[:, 0], screen[:, 1], screen[:, 2]
+    xa, ya, xb, yb, xc, yc = a[:, 0], a[:, 1], b[:, 0], b[:, 1], c[:, 0], c[:, 1]
+    den_a = -(xa - xb) * (yc - yb) + (ya - yb) * (xc - xb)
+    den_b = -(xb - xc) * (ya - yc) + (yb - yc) * (xa - xc)
+    if np.any(den_a[tri] == 0) or np.any(den_b[tri] == 0):  # zero area in float: the literal form's centroid
+        return _sample_depth(np.stack([x, y], axis=-1), screen[tri], depth[tri])
+    k = np.stack([xb, yb, yc - yb, xc - xb, den_a, xc, yc, ya - yc, xa - xc, den_b,
+                  depth[:, 0], depth[:, 1], depth[:, 2]], axis=-1)[tri]
+    alpha = (-(x - k[:, 0]) * k[:, 2] + (y - k[:, 1]) * k[:, 3]) / k[:, 4]
+    beta = (-(x - k[:, 5]) * k[:, 7] + (y - k[:, 6]) * k[:, 8]) / k[:, 9]
+    return alpha * k[:, 10] + beta * k[:, 11] + (1.0 - alpha - beta) * k[:, 12]
 
 
 def _sample_xy(x: NDArray, y: NDArray, s: NDArray, offs: NDArray, bits: int) -> NDArray:
@@ -344,7 +370,8 @@ def zbuffer(fixed: NDArray, screen: NDArray, depth: NDArray, w_px: int, h_px: in
     prim = np.full(h_px * w_px * n_s, -1, dtype=np.int64)
     fb = rasterize_batch(fixed, w_px, h_px, offs, bits)
     if len(fb.tri):
-        z = _sample_depth(_sample_xy(fb.x, fb.y, fb.s, offs, bits), screen[fb.tri], depth[fb.tri])
+        one = float(1 << bits)
+        z = _sample_depth_batch(screen, depth, fb.tri, fb.x + offs[fb.s, 0] / one, fb.y + offs[fb.s, 1] / one)
         keep = (z >= 0.0) & (z <= 1.0)
         sid = (((h_px - 1 - fb.y) * w_px + fb.x) * n_s + fb.s)[keep]
         z, tri = z[keep], fb.tri[keep]
@@ -427,6 +454,8 @@ def render(scene: Scene) -> Frame:
             sel = np.nonzero(prims.mesh[u_pid] == m)[0]
             if not len(sel):
                 continue
+            if len(sel) == n_u:  # one mesh has every evaluation: views, not gathered copies
+                sel = slice(None)
             face = prims.face[u_pid[sel]]
             frs = _Fragments(face, b_src[sel], lam[sel], tri_xy[sel], w[u_pid[sel]], prims.weights[u_pid[sel]])
             if mesh.material.needs_uvs:
@@ -438,9 +467,9 @@ def render(scene: Scene) -> Frame:
                     size = np.array(tex.image.shape[1::-1] * 2, dtype=np.float64)
                     d = frs.duv * size  # in texels: du/dx, dv/dx, du/dy, dv/dy
                     _put(u_aov, "lod", sel, mip_level(d[:, 0], d[:, 1], d[:, 2], d[:, 3], tex.lod_bias)[:, None], n_u)
-            if meshdata[m].normals is not None:
-                _put(u_aov, "normal", sel, normalize(np.einsum("ni,nik->nk", b_src[sel],
-                                                               meshdata[m].normals[mesh.indices[face]])), n_u)
+            if meshdata[m].normals is not None:  # the AOV is the shading normal before bump/normal maps
+                frs.normal = normalize(np.einsum("ni,nik->nk", b_src[sel], meshdata[m].normals[mesh.indices[face]]))
+                _put(u_aov, "normal", sel, frs.normal, n_u)
             u_col[sel] = _shade_mesh(scene, mesh, meshdata[m], frs, sampler, shadows)
             u_depth[sel] = -np.einsum("ni,ni->n", b_src[sel], meshdata[m].eye_z[mesh.indices[face]])
         color[rr, cc, ss] = u_col[inv]
@@ -458,9 +487,13 @@ def render(scene: Scene) -> Frame:
         out_color, aovs["mask"] = _analytic(scene, screen, prims, passes, work)
     # per-pixel AOVs of the nearest sample: face_id (-1 background), bary, normal, uv, duv, lod
     for name, vals in u_aov.items():
-        per_sample = np.full((h_px, w_px, n_s, vals.shape[1]), np.nan)
-        per_sample[rr, cc, ss] = vals[inv]
-        near = np.take_along_axis(per_sample, nearest[..., None, None], axis=2)[:, :, 0]
+        if n_s == 1:  # the nearest sample is the only one: write per pixel
+            near = np.full((h_px, w_px, vals.shape[1]), np.nan)
+            near[rr, cc] = vals[inv]
+        else:
+            per_sample = np.full((h_px, w_px, n_s, vals.shape[1]), np.nan)
+            per_sample[rr, cc, ss] = vals[inv]
+            near = np.take_along_axis(per_sample, nearest[..., None, None], axis=2)[:, :, 0]
         aovs[name] = near[..., 0] if vals.shape[1] == 1 else near
     if "face_id" in aovs:
         aovs["face_id"] = np.where(np.isnan(aovs["face_id"]), -1, aovs["face_id"]).astype(np.int64)

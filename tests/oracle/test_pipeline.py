@@ -189,3 +189,17 @@ def test_analytic_sampling_is_the_exact_area_average():
     two = (mesh, S.Mesh("u", tri + [0.1, 0, -0.5], np.array([[0, 1, 2]]), S.Material(kind="unlit")))
     with pytest.raises(ValueError, match="overlap"):
         render(S.Scene("b", 32, 32, cam, two, samples="analytic"))
+
+
+def test_batched_sample_depth_is_bit_identical_to_the_literal_form():
+    from oracle.pipeline import _sample_depth, _sample_depth_batch
+
+    rng = np.random.default_rng(11)
+    screen = rng.uniform(-50, 600, size=(40, 3, 2))
+    screen[5, 2] = screen[5, 0] + 0.5 * (screen[5, 1] - screen[5, 0])  # zero area in float
+    depth = rng.uniform(0, 1, size=(40, 3))
+    tri = rng.integers(0, 40, 5000)
+    x, y = rng.uniform(0, 512, 5000), rng.uniform(0, 512, 5000)
+    for sel in (tri != 5, slice(None)):  # without and with the degenerate triangle
+        lit = _sample_depth(np.stack([x[sel], y[sel]], -1), screen[tri[sel]], depth[tri[sel]])
+        assert np.array_equal(_sample_depth_batch(screen, depth, tri[sel], x[sel], y[sel]), lit)
