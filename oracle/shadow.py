@@ -205,7 +205,8 @@ def _raster_depth(v: Array, depth: Array, slope: Array) -> None:
     y1 = min(int(np.floor(np.max(y) - 0.5)), h - 1)
     if x0 > x1 or y0 > y1:
         return
-    px, py = np.meshgrid(np.arange(x0, x1 + 1) + 0.5, np.arange(y0, y1 + 1) + 0.5)
+    px = (np.arange(x0, x1 + 1) + 0.5)[None, :]  # broadcast: (1, W) and (H, 1), not meshgrid copies
+    py = (np.arange(y0, y1 + 1) + 0.5)[:, None]
     s = 1.0 if area2 > 0 else -1.0
     e0 = s * ((x[2] - x[1]) * (py - y[1]) - (y[2] - y[1]) * (px - x[1]))  # opposite v0
     e1 = s * ((x[0] - x[2]) * (py - y[2]) - (y[0] - y[2]) * (px - x[2]))  # opposite v1
@@ -217,14 +218,12 @@ def _raster_depth(v: Array, depth: Array, slope: Array) -> None:
     zz = (e0 * z[0] + e1 * z[1] + e2 * z[2]) / a
     dzdx = ((z[1] - z[0]) * (y[2] - y[0]) - (z[2] - z[0]) * (y[1] - y[0])) / area2
     dzdy = ((z[2] - z[0]) * (x[1] - x[0]) - (z[1] - z[0]) * (x[2] - x[0])) / area2
-    rows = h - 1 - np.arange(y0, y1 + 1)
-    sub = depth[rows[:, None], np.arange(x0, x1 + 1)[None, :]]
-    win = cov & (zz < sub)
-    if not np.any(win):
-        return
-    ri, ci = np.nonzero(win)
-    depth[rows[ri], x0 + ci] = zz[ri, ci]
-    slope[rows[ri], x0 + ci] = np.hypot(dzdx, dzdy)
+    # image rows are y-down: row i of these views is y0 + i (views, so writes land in the maps)
+    dv = depth[h - 1 - y1:h - y0, x0:x1 + 1][::-1]
+    sv = slope[h - 1 - y1:h - y0, x0:x1 + 1][::-1]
+    win = cov & (zz < dv)
+    dv[win] = zz[win]
+    sv[win] = np.hypot(dzdx, dzdy)
 
 
 # --------------------------------------------------------------------------- pass 2
