@@ -6,7 +6,7 @@ without a shell (an argv list), in the current directory, with the suite's envir
 Nothing from a scene (names, paths) is ever put on a command line except the two paths
 the suite creates itself.
 
-Protocol, version 1 (``examples/PROTOCOL.md`` is the same text for users):
+Protocol, version 1 (documented for users in README.md, "The command protocol"):
 
 * Handshake, once per worker: ``<command> --capabilities``. Print a JSON list of
   capability strings on stdout and exit 0 (or a JSON object ``{"capabilities": [...],

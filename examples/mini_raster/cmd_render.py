@@ -6,7 +6,7 @@
 
 writes OUTPUT_DIR/color.npy (float32 H x W x 3 linear RGB, row 0 at the top),
 depth.npy (float32 H x W eye depth, inf where empty) and mask.npy (float32 H x W).
-The protocol is described in examples/PROTOCOL.md.
+The protocol is described in the README, "The command protocol".
 """
 
 from __future__ import annotations

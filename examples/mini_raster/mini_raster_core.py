@@ -1,7 +1,7 @@
 """A tiny independent NumPy rasterizer: the core of the example candidate.
 
 Pure NumPy, no gfx-oracle imports: it reads the plain scene data of the command
-protocol (``examples/PROTOCOL.md``; lists or arrays) and computes everything itself,
+protocol (README.md, "The command protocol"; lists or arrays) and computes everything itself,
 including the view and projection matrices.
 
 What it does (and nothing more):
