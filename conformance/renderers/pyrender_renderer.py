@@ -63,7 +63,36 @@ this machine; ``shared/notes/renderers.md`` has the first set):
   (``oracle.surface.triangle_tangents``, world space) on unshared vertices in the
   tangent and color_0 slots. Cube environment maps are stacked in one 2-D texture and
   filtered with texelFetch, clamped inside each face (not claimed: face seams, see the
-  capabilities). Shadows and solid textures are refused.
+  capabilities). Ray-traced shadows and solid textures are refused.
+- Shadow maps (``shadow_map``, seed "Shadow mapping"; ``oracle.shadow``'s conventions,
+  rewritten rather than shipped: the map is GL's own). Step 1, the adapter's shadow pass:
+  every mesh's world-space triangles through the light's GL matrix
+  (``light_view_projection``: gluLookAt with up +y, or +z when the light looks along y;
+  gluPerspective(2 cutoff, 1, near, far) for a spot light, glOrtho(+-extent, near, far)
+  from ``center - distance * direction`` for a directional one; the oracle's
+  ``light_matrix`` up to its mirrored z, tested), single-sample, no culling, LESS, into an
+  RG32F texture: the window depth (z_ndc + 1) / 2 and the triangle's depth slope
+  ``m = |(dFdx z, dFdy z)|`` (GL 4.6 14.6.5), cleared to (1, 0). All shadowed lights share
+  the texture in bands of rows (``_shadow_plan``). Step 2, in the shared Blinn-Phong
+  (so at the fragment, vertex or centroid with the shading frequency):
+  ``shadow_visibility`` projects the point, treats points behind the light or outside the
+  map or [0, 1] as lit, and averages the k x k PCF taps from ``floor(x_w - (k - 1) / 2)``
+  (clamped), each lit iff ``d <= map + constant + slope_factor * m_tap``; it multiplies the
+  diffuse and specular terms. Measured: on the five library shadow scenes 0 px differ from
+  the oracle's shadows (acne's 6,860 shadowed px included), max abs 1.1e-5; the maps
+  themselves: 0 texels of coverage differ (64^2 and 1024^2), 1 texel where the depth tests
+  picked another triangle at an edge, slopes to float32 (median 9e-5 relative).
+- Supersampling (``ssaa``): ``ssaaK`` renders K times larger with one sample per pixel:
+  large pixel centres are the oracle's ordered grid ``(i + 1/2) / K``
+  (``oracle.raster.sample_offsets``), rows from the top as its sample order. mesh.vert
+  rounds window positions to the oracle's snap grid (1 / 2^bits of an output pixel, round
+  half up, in its y-up coordinates), which llvmpipe's finer 1/256 of a large pixel keeps;
+  then color and coverage are box-averaged and the depth is the nearest sample's (first of
+  equals), as ``oracle.pipeline.render`` resolves. Measured: coverage exact (0 px; without
+  the rounding 1-13 px on a cube differ by one sample), jaggies_ssaa4 0 off; attributes
+  are then interpolated on the snapped triangle (the oracle's on the exact one): color up
+  to 1.6e-4, depth 2.8e-4 relative on a cube. K must give grid centres exact in
+  ``subpixel_bits`` (as the oracle requires: ssaa3 is refused).
 
 What remains different, measured: llvmpipe snaps vertices to 8 subpixel bits for
 coverage but interpolates depth and attributes from the unsnapped float positions, so
@@ -141,6 +170,9 @@ _REQUIRED_UNIFORMS = (
     "oracle_light_kind[0]", "oracle_light_axis[0]", "oracle_light_cos[0]",
     "oracle_ao", "oracle_detail",
     "oracle_env_kind", "oracle_env_linear", "oracle_reflectivity",
+    "oracle_shadow_index[0]", "oracle_shadow_vp[0]", "oracle_shadow_row0[0]",
+    "oracle_shadow_size[0]", "oracle_shadow_pcf[0]", "oracle_shadow_bias[0]", "oracle_shadow_maps",
+    "oracle_snap", "oracle_viewport",
 )
 
 #: Light kinds understood by ``oracle_light_kind`` in the shaders.
@@ -149,6 +181,11 @@ LIGHT_POINT, LIGHT_SPOT, LIGHT_DIRECTIONAL = range(3)
 #: Units of the maps not filtered as Material.texture, by sampler uniform (each its own).
 AUX_UNITS = {"oracle_ao_texture": 9, "oracle_detail_texture": 10, "oracle_env_2d": 11,
              "oracle_env_cube": 12}
+
+#: Shadow-mapped lights per scene (``SHADOW_SLOTS`` in the shaders) and the texture unit
+#: of the map texture they share (each light's map a band of rows; see ``_shadow_plan``).
+MAX_SHADOW_MAPS = 8
+SHADOW_UNIT = 13
 
 #: Material.environment kinds understood by ``oracle_env_kind``.
 _ENV_KINDS = {"cube": 1, "latlong": 2, "sphere": 3}
@@ -209,6 +246,116 @@ void main()
     gl_FragDepth = best;
 }
 """
+
+#: Shadow pass (seed "Shadow mapping", step 1): world-space triangles through the light's
+#: GL view-projection, the depth test LESS; the fragment writes its window depth and the
+#: triangle's depth slope m = |(dz/dx_w, dz/dy_w)| (GL 4.6 section 14.6.5; z is linear in
+#: window space over a triangle, so the quad differences are its exact gradient up to float
+#: rounding, helper invocations included).
+_SHADOW_VERT = """#version 330 core
+layout(location = 0) in vec3 world;
+uniform mat4 light_vp;
+void main()
+{
+    gl_Position = light_vp * vec4(world, 1.0);
+}
+"""
+
+_SHADOW_FRAG = """#version 330 core
+layout(location = 0) out vec2 depth_slope;
+void main()
+{
+    float z = gl_FragCoord.z;
+    depth_slope = vec2(z, length(vec2(dFdx(z), dFdy(z))));
+}
+"""
+
+
+def _look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """gluLookAt: rows ``s = f x up / |f x up|``, ``u = s x f``, ``-f`` with
+    ``f = (target - eye) / |target - eye|``, then a translation by ``-eye``."""
+    f = (target - eye) / np.linalg.norm(target - eye)
+    s = np.cross(f, up)
+    s = s / np.linalg.norm(s)
+    u = np.cross(s, f)
+    m = np.eye(4)
+    m[0, :3], m[1, :3], m[2, :3] = s, u, -f
+    m[:3, 3] = -m[:3, :3] @ eye
+    return m
+
+
+def light_view_projection(light) -> np.ndarray:
+    """The GL view-projection of a light's shadow pass (float64, row-major ``P @ V``).
+
+    ``V = gluLookAt(eye, target, up)`` with ``up`` world +y, or +z when the light looks
+    within ``|d_y| > 0.999`` of the y axis (``d`` the unit view direction). A spot light
+    looks from its position at its target through ``gluPerspective(2 cutoff, 1, near,
+    far)``: its frustum is the cone's bounding square. A directional light looks at
+    ``Shadow.center`` from ``center - distance * direction`` through ``glOrtho(-extent,
+    extent, -extent, extent, near, far)`` (parallel rays). Window depth is GL's
+    ``(z_ndc + 1) / 2``. The oracle (``oracle.lighting.light_matrix``) writes the same
+    matrix with z mirrored (``z_ndc = +1`` at near, depth ``(1 - z_ndc) / 2``): the two agree
+    up to ``diag(1, 1, -1, 1)``, so their window depths are the same numbers.
+    """
+    s = light.shadow
+    near, far = float(s.near), float(s.far)
+    if isinstance(light, SpotLight):
+        eye, target = np.asarray(light.position, float), np.asarray(light.target, float)
+        f = 1.0 / np.tan(float(light.cutoff))
+        proj = np.array([[f, 0, 0, 0], [0, f, 0, 0],
+                         [0, 0, (far + near) / (near - far), 2 * far * near / (near - far)],
+                         [0, 0, -1, 0]], dtype=np.float64)
+    elif isinstance(light, DirectionalLight):
+        d = np.asarray(light.direction, float)
+        target = np.asarray(s.center, float)
+        eye = target - d * float(s.distance)
+        e = float(s.extent)
+        proj = np.array([[1 / e, 0, 0, 0], [0, 1 / e, 0, 0],
+                         [0, 0, -2 / (far - near), -(far + near) / (far - near)],
+                         [0, 0, 0, 1]], dtype=np.float64)
+    else:
+        raise ValueError("point lights have no shadow map (the oracle traces them: method 'ray')")
+    view_dir = (target - eye) / np.linalg.norm(target - eye)
+    up = np.array([0.0, 0.0, 1.0]) if abs(view_dir[1]) > 0.999 else np.array([0.0, 1.0, 0.0])
+    return proj @ _look_at(eye, target, up)
+
+
+def _shadow_plan(scene: Scene) -> dict[str, Any] | None:
+    """The shadow maps ``scene`` needs, or None: one slot per light with ``method = "map"``.
+
+    The maps share one texture, light after light in bands of rows (slot s's N x N map at
+    rows ``row0 .. row0 + N - 1``), so that the shaders index them with plain integers
+    (GLSL 3.30 indexes sampler arrays only with constants). ``triangles``: every mesh's
+    triangles in world space (the oracle's ``world_tris``: the occluders are all meshes),
+    in the scene's order, three unshared float32 vertices each.
+    """
+    slots = []
+    row0 = 0
+    for k, light in enumerate(scene.lights):
+        s = light.shadow
+        if s is None:
+            continue
+        if s.method != "map":
+            raise ValueError(
+                f"scene {scene.name!r}: light {k} casts ray-traced shadows (method 'ray'), "
+                f"which a rasterizer does not render (the pyrender adapter renders 'map')")
+        slots.append({"light": k, "vp": light_view_projection(light), "size": int(s.size),
+                      "row0": row0, "pcf": int(s.pcf),
+                      "bias": (float(s.constant_bias), float(s.slope_bias))})
+        row0 += int(s.size)
+    if not slots:
+        return None
+    if len(slots) > MAX_SHADOW_MAPS:
+        raise ValueError(f"scene {scene.name!r}: {len(slots)} shadow-mapped lights; the pyrender "
+                         f"adapter draws at most {MAX_SHADOW_MAPS}")
+    tris = []
+    for mesh in scene.meshes:
+        hom = np.concatenate([mesh.positions, np.ones((len(mesh.positions), 1))], axis=1)
+        world_h = hom @ np.asarray(mesh.model, dtype=np.float64).T
+        tris.append((world_h[:, :3] / world_h[:, 3:])[mesh.indices].reshape(-1, 3))
+    return {"slots": slots, "width": max(s["size"] for s in slots), "height": row0,
+            "triangles": _f32(np.concatenate(tris) if tris else np.zeros((0, 3)))}
+
 
 # --------------------------------------------------------------------------------------
 # The one OffscreenRenderer of this process
@@ -272,6 +419,7 @@ def _renderer_class() -> type:
             super().__init__(viewport_width, viewport_height)
             self._program_cache = ShaderProgramCache(shader_dir=str(SHADER_DIR))
             self.oracle_samples = 1
+            self.oracle_snap = 0.0  # ssaaK: K / 2^bits (see mesh.vert), 0 otherwise
             self._oracle_fb_key: tuple[int, int, int] | None = None
             self._oracle_fbs: list[int] = []
             self._oracle_rbs: list[int] = []
@@ -281,6 +429,8 @@ def _renderer_class() -> type:
             self._oracle_checked: set[int] = set()
             self._oracle_locs: dict[tuple[int, str], int] = {}
             self._oracle_gl_textures: dict[int, int] = {}  # id(oracle Texture) -> GL name
+            self._oracle_shadow_program: int | None = None
+            self._oracle_shadow_tex = 0  # the current render's shadow maps (0: none)
 
         # -- shaders ------------------------------------------------------------------
 
@@ -313,13 +463,125 @@ def _renderer_class() -> type:
         # -- textures -----------------------------------------------------------------
 
         def render(self, scene, flags, seg_node_map=None):
-            """pyrender's render; the textures uploaded for it are deleted afterwards."""
+            """The shadow pass (when the scene has maps), then pyrender's render; the
+            textures uploaded for them are deleted afterwards."""
             try:
+                plan = getattr(scene, "oracle_shadow", None)
+                if plan is not None:
+                    self._oracle_shadow_pass(plan)
                 return super().render(scene, flags, seg_node_map=seg_node_map)
             finally:
                 if self._oracle_gl_textures:
                     GL.glDeleteTextures(list(self._oracle_gl_textures.values()))
                     self._oracle_gl_textures = {}
+                if self._oracle_shadow_tex:
+                    GL.glDeleteTextures([self._oracle_shadow_tex])
+                    self._oracle_shadow_tex = 0
+
+        # -- shadow maps --------------------------------------------------------------
+
+        def _shadow_program(self) -> int:
+            if self._oracle_shadow_program is None:
+                from OpenGL.GL import shaders
+
+                vao = int(GL.glGenVertexArrays(1))
+                GL.glBindVertexArray(vao)  # compileProgram validates against a bound VAO
+                try:
+                    prog = shaders.compileProgram(
+                        shaders.compileShader(_SHADOW_VERT, GL.GL_VERTEX_SHADER),
+                        shaders.compileShader(_SHADOW_FRAG, GL.GL_FRAGMENT_SHADER))
+                finally:
+                    GL.glBindVertexArray(0)
+                    GL.glDeleteVertexArrays(1, [vao])
+                self._oracle_shadow_program = int(prog)
+            return self._oracle_shadow_program
+
+        def _oracle_shadow_pass(self, plan: dict[str, Any]) -> None:
+            """Render every slot's depth image from its light (seed "Shadow mapping", step 1)
+            into one RG32F texture (depth, slope), cleared to (1, 0) as glClearDepth's 1.0.
+
+            Single-sample, GL_MULTISAMPLE off, no culling (either winding, as the oracle's
+            ``depth_map``), LESS (ties to the first drawn: the scene's order). Each slot is
+            drawn with its viewport and scissor on its band of rows, so ``x_w = (x_ndc + 1)
+            N / 2`` and ``y_w = (y_ndc + 1) N / 2 + row0`` and nothing spills into a neighbour.
+            GL clips to the light's whole frustum; the oracle clips to near and far and drops
+            texels outside the map: the same texels.
+            """
+            prog = self._shadow_program()
+            w, h = plan["width"], plan["height"]
+            tex = int(GL.glGenTextures(1))
+            self._oracle_shadow_tex = tex
+            GL.glBindTexture(GL.GL_TEXTURE_2D, tex)
+            GL.glTexImage2D(GL.GL_TEXTURE_2D, 0, GL.GL_RG32F, w, h, 0, GL.GL_RG, GL.GL_FLOAT, None)
+            GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_BASE_LEVEL, 0)
+            GL.glTexParameteri(GL.GL_TEXTURE_2D, GL.GL_TEXTURE_MAX_LEVEL, 0)
+            for pname in (GL.GL_TEXTURE_MIN_FILTER, GL.GL_TEXTURE_MAG_FILTER):
+                GL.glTexParameteri(GL.GL_TEXTURE_2D, pname, GL.GL_NEAREST)
+            GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
+            rb = int(GL.glGenRenderbuffers(1))
+            GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, rb)
+            GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT32F, w, h)
+            fbo = int(GL.glGenFramebuffers(1))
+            vao = int(GL.glGenVertexArrays(1))
+            vbo = int(GL.glGenBuffers(1))
+            try:
+                GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, fbo)
+                GL.glFramebufferTexture2D(GL.GL_DRAW_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0,
+                                          GL.GL_TEXTURE_2D, tex, 0)
+                GL.glFramebufferRenderbuffer(GL.GL_DRAW_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT,
+                                             GL.GL_RENDERBUFFER, rb)
+                GL.glDrawBuffers(1, [GL.GL_COLOR_ATTACHMENT0])
+                status = GL.glCheckFramebufferStatus(GL.GL_DRAW_FRAMEBUFFER)
+                if status != GL.GL_FRAMEBUFFER_COMPLETE:
+                    raise RuntimeError(f"pyrender: shadow framebuffer incomplete (status {status})")
+                GL.glDisable(GL.GL_MULTISAMPLE)
+                GL.glDisable(GL.GL_CULL_FACE)
+                GL.glDisable(GL.GL_BLEND)
+                GL.glDisable(GL.GL_SCISSOR_TEST)
+                GL.glEnable(GL.GL_DEPTH_TEST)
+                GL.glDepthFunc(GL.GL_LESS)
+                GL.glDepthMask(GL.GL_TRUE)
+                GL.glViewport(0, 0, w, h)
+                GL.glClearColor(1.0, 0.0, 0.0, 0.0)
+                GL.glClearDepth(1.0)
+                GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
+                tris = plan["triangles"]
+                if len(tris):
+                    GL.glBindVertexArray(vao)
+                    GL.glBindBuffer(GL.GL_ARRAY_BUFFER, vbo)
+                    GL.glBufferData(GL.GL_ARRAY_BUFFER, tris.nbytes, tris, GL.GL_STATIC_DRAW)
+                    GL.glEnableVertexAttribArray(0)
+                    GL.glVertexAttribPointer(0, 3, GL.GL_FLOAT, GL.GL_FALSE, 0, None)
+                    GL.glUseProgram(prog)
+                    loc = GL.glGetUniformLocation(prog, "light_vp")
+                    GL.glEnable(GL.GL_SCISSOR_TEST)
+                    for slot in plan["slots"]:
+                        n, row0 = slot["size"], slot["row0"]
+                        GL.glViewport(0, row0, n, n)
+                        GL.glScissor(0, row0, n, n)
+                        GL.glUniformMatrix4fv(loc, 1, GL.GL_TRUE, _f32(slot["vp"]))
+                        GL.glDrawArrays(GL.GL_TRIANGLES, 0, len(tris))
+            finally:
+                GL.glDisable(GL.GL_SCISSOR_TEST)
+                GL.glUseProgram(0)
+                GL.glBindVertexArray(0)
+                GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
+                GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, 0)
+                GL.glDeleteBuffers(1, [vbo])
+                GL.glDeleteVertexArrays(1, [vao])
+                GL.glDeleteFramebuffers(1, [fbo])
+                GL.glDeleteRenderbuffers(1, [rb])
+
+        def oracle_read_shadow_maps(self) -> np.ndarray:
+            """The current shadow texture as (H, W, 2) float32, row 0 at the bottom (tests)."""
+            GL.glBindTexture(GL.GL_TEXTURE_2D, self._oracle_shadow_tex)
+            GL.glPixelStorei(GL.GL_PACK_ALIGNMENT, 1)
+            w = int(np.asarray(GL.glGetTexLevelParameteriv(GL.GL_TEXTURE_2D, 0, GL.GL_TEXTURE_WIDTH)).ravel()[0])
+            h = int(np.asarray(GL.glGetTexLevelParameteriv(GL.GL_TEXTURE_2D, 0, GL.GL_TEXTURE_HEIGHT)).ravel()[0])
+            out = np.zeros((h, w, 2), dtype=np.float32)  # PyOpenGL 3.1.0 has no GL_RG read helper
+            GL.glGetTexImage(GL.GL_TEXTURE_2D, 0, GL.GL_RG, GL.GL_FLOAT, out)
+            GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
+            return out
 
         def _oracle_texture(self, tex) -> int:
             """The GL texture of an oracle ``Texture``, uploaded on first use in a render.
@@ -429,7 +691,9 @@ def _renderer_class() -> type:
                     self._oracle_checked.add(pid)
                 for name, value in uniforms.items():
                     loc = self._location(pid, name)
-                    if isinstance(value, int):
+                    if np.shape(value) == (4, 4):  # row-major numpy: transpose on upload
+                        GL.glUniformMatrix4fv(loc, 1, GL.GL_TRUE, _f32(value))
+                    elif isinstance(value, int):
                         GL.glUniform1i(loc, value)
                     elif isinstance(value, float):
                         GL.glUniform1f(loc, value)
@@ -439,6 +703,13 @@ def _renderer_class() -> type:
                         GL.glUniform3fv(loc, 1, np.asarray(value, dtype=np.float32))
                 GL.glUniform1i(self._location(pid, "oracle_texture"), TEXTURE_UNIT)
                 self._bind_aux(pid, getattr(primitive, "oracle_aux", {}))
+                GL.glUniform1i(self._location(pid, "oracle_shadow_maps"), SHADOW_UNIT)
+                GL.glUniform1f(self._location(pid, "oracle_snap"), float(self.oracle_snap))
+                GL.glUniform2f(self._location(pid, "oracle_viewport"), float(self.viewport_width),
+                               float(self.viewport_height))
+                GL.glActiveTexture(GL.GL_TEXTURE0 + SHADOW_UNIT)
+                GL.glBindTexture(GL.GL_TEXTURE_2D, self._oracle_shadow_tex)
+                GL.glActiveTexture(GL.GL_TEXTURE0)
                 if tex is not None:
                     name = self._oracle_texture(tex)
                     GL.glActiveTexture(GL.GL_TEXTURE0 + TEXTURE_UNIT)
@@ -611,6 +882,9 @@ def _renderer_class() -> type:
                 GL.glDeleteProgram(prog)
                 GL.glDeleteVertexArrays(1, [vao])
                 self._oracle_resolve = None
+            if self._oracle_shadow_program is not None:
+                GL.glDeleteProgram(self._oracle_shadow_program)
+                self._oracle_shadow_program = None
             super().delete()
 
     _CLASSES["renderer"] = OracleGLRenderer
@@ -721,9 +995,18 @@ def _mesh_uniforms(mesh: Mesh) -> dict[str, Any]:
     }
 
 
-def _light_uniforms(scene: Scene) -> dict[str, Any]:
-    """Per-light kind, axis and cos(cutoff) (the rest travels as a pyrender point light)."""
+def _light_uniforms(scene: Scene, plan: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Per-light kind, axis and cos(cutoff) (the rest travels as a pyrender point light),
+    and each light's shadow slot (-1: unshadowed) with the slots' matrices and parameters."""
     out: dict[str, Any] = {}
+    slot_of = {}
+    for s, slot in enumerate(plan["slots"] if plan is not None else ()):
+        slot_of[slot["light"]] = s
+        out[f"oracle_shadow_vp[{s}]"] = slot["vp"]
+        out[f"oracle_shadow_row0[{s}]"] = slot["row0"]
+        out[f"oracle_shadow_size[{s}]"] = slot["size"]
+        out[f"oracle_shadow_pcf[{s}]"] = slot["pcf"]
+        out[f"oracle_shadow_bias[{s}]"] = _f32(slot["bias"])
     for i, light in enumerate(scene.lights):
         if isinstance(light, SpotLight):
             kind, axis, cos = LIGHT_SPOT, light.axis, float(np.cos(light.cutoff))
@@ -734,6 +1017,7 @@ def _light_uniforms(scene: Scene) -> dict[str, Any]:
         out[f"oracle_light_kind[{i}]"] = kind
         out[f"oracle_light_axis[{i}]"] = _f32(axis)
         out[f"oracle_light_cos[{i}]"] = cos
+        out[f"oracle_shadow_index[{i}]"] = slot_of.get(i, -1)
     return out
 
 
@@ -774,6 +1058,33 @@ def _check_texture(mesh: Mesh, limits: dict[str, Any]) -> None:
     if abs(tex.lod_bias) > limits["max_lod_bias"]:
         raise ValueError(f"{where}: lod_bias {tex.lod_bias:g} is beyond this GL's "
                          f"MAX_TEXTURE_LOD_BIAS {limits['max_lod_bias']:g} (GL would clamp it)")
+
+
+def _box_downsample(rgba: np.ndarray, eye: np.ndarray, depth: np.ndarray,
+                    k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ssaaK from a K-times larger point-sampled render (oracle.pipeline.render's resolve).
+
+    Pixel (X, Y) of the large image is centred at ``((X + 0.5) / K, (Y + 0.5) / K)`` output
+    pixels: exactly the ordered grid of ``oracle.raster.sample_offsets("ssaaK")``, its
+    samples in the oracle's order (rows from the top, then columns). Color and coverage
+    (alpha) are the box average of the K x K samples (float64 sum, as numpy.mean); depth is
+    the sample with the smallest window depth (the first of equals, as numpy.argmin), with
+    the eye depth of that sample (the oracle's Frame.depth). ``depth``: window depth, inf
+    where empty. Returns (rgba, eye depth, window depth) at the output size.
+    """
+    hk, wk = depth.shape
+    h, w = hk // k, wk // k
+
+    def blocks(a: np.ndarray) -> np.ndarray:  # (h, w, k * k, ...) in sample order
+        b = a.reshape(h, k, w, k, *a.shape[2:]).swapaxes(1, 2)
+        return b.reshape(h, w, k * k, *a.shape[2:])
+
+    out_rgba = blocks(rgba.astype(np.float64)).mean(axis=2).astype(np.float32)
+    d = blocks(depth)
+    nearest = np.argmin(d, axis=2)[..., None]
+    out_eye = np.take_along_axis(blocks(eye), nearest, axis=2)[..., 0]
+    out_depth = np.take_along_axis(d, nearest, axis=2)[..., 0]
+    return out_rgba, out_eye, out_depth
 
 
 def _primitive_arrays(mesh: Mesh) -> dict[str, np.ndarray]:
@@ -853,16 +1164,18 @@ class PyrenderRenderer(Renderer):
     # availability() when the GL has an anisotropy extension (ANISOTROPY_EXTENSIONS);
     # never texture.bicubic or texture.ewa (not GL filters): such scenes are n/a.
     # light.*, ao_map, normal_map, bump, envmap.latlong/sphere: mesh.frag mirrors oracle.lighting.
-    # incident and oracle.pipeline's maps (test_pyrender). No shadows, no solid textures
-    # (render() refuses both). envmap.cube is implemented but not claimed: on
-    # envmap_cube_reflection 15 px at face seams differ by up to 0.60 (float32 face choice).
+    # incident and oracle.pipeline's maps (test_pyrender). shadow_map: the adapter's depth
+    # pass and the shaders' lookup (oracle.shadow's conventions; test_pyrender section 7).
+    # ssaa: K-times larger point sampling, box-averaged (section 8). No ray-traced shadows,
+    # no solid textures (render() refuses both). envmap.cube is implemented but not claimed:
+    # on envmap_cube_reflection 15 px at face seams differ by up to 0.60 (float32 face choice).
     capabilities: frozenset[str] = frozenset({
         "coverage", "depth", "perspective", "orthographic", "vertex_color", "unlit",
         "blinn_phong", "phong_shading", "gouraud_shading", "flat_shading", "msaa",
         "near_clip", "multiple_lights", "top_left_rule",
         "texture.nearest", "texture.bilinear", "texture.mipmap",
         "light.spot", "light.directional", "ao_map", "normal_map", "bump",
-        "envmap.latlong", "envmap.sphere",
+        "envmap.latlong", "envmap.sphere", "shadow_map", "ssaa",
     })
 
     def __init__(self) -> None:
@@ -976,23 +1289,28 @@ class PyrenderRenderer(Renderer):
     def render(self, scene: Scene) -> Frame:
         """Render ``scene``; see the module docstring for what is patched and why."""
         kind, n_samples = parse_samples(scene.samples)
+        grid = 1  # ssaaK: K x K pixels of a K-times larger point-sampled image per pixel
         if kind == "point" or (kind == "msaa" and n_samples == 1):
             samples = 1
         elif kind == "msaa" and n_samples in MSAA_COUNTS:
             samples = n_samples
+        elif kind == "ssaa":
+            samples, grid = 1, int(round(np.sqrt(n_samples)))
+            if (1 << scene.subpixel_bits) % (2 * grid):
+                # the oracle's rule (oracle.raster.offsets_to_fixed): the grid's centres
+                # (i + 1/2) / K must be exact in subpixel_bits bits
+                raise ValueError(
+                    f"scene {scene.name!r}: samples {scene.samples!r}: sample locations need "
+                    f"more than {scene.subpixel_bits} subpixel bits")
         else:
             raise ValueError(
                 f"scene {scene.name!r}: samples {scene.samples!r} is not supported by the "
-                f"pyrender adapter (point or msaa4)")
+                f"pyrender adapter (point, msaa4 or ssaaK)")
         if len(scene.lights) > MAX_POINT_LIGHTS:
             raise ValueError(
                 f"scene {scene.name!r}: {len(scene.lights)} lights; the pyrender adapter "
                 f"draws at most {MAX_POINT_LIGHTS} point lights")
-        for k, light in enumerate(scene.lights):
-            if light.shadow is not None:
-                raise ValueError(
-                    f"scene {scene.name!r}: light {k} casts shadows (method "
-                    f"{light.shadow.method!r}), which the pyrender adapter does not render")
+        plan = _shadow_plan(scene)
         for mesh in scene.meshes:
             if mesh.material.solid is not None:
                 raise ValueError(
@@ -1001,9 +1319,9 @@ class PyrenderRenderer(Renderer):
         pyrender = _import_pyrender()
         from pyrender.constants import RenderFlags
 
-        w, h = scene.width, scene.height
+        w, h = scene.width * grid, scene.height * grid
         t1 = time.perf_counter()
-        pscene = self._build(pyrender, scene)
+        pscene = self._build(pyrender, scene, plan)
         t2 = time.perf_counter()
         with _LOCK:
             try:
@@ -1019,23 +1337,37 @@ class PyrenderRenderer(Renderer):
                 limits = _gl_texture_limits()
                 for mesh in scene.meshes:
                     _check_texture(mesh, limits)
+            if plan is not None:
+                osr._platform.make_current()
+                size = int(np.asarray(_gl().glGetIntegerv(_gl().GL_MAX_TEXTURE_SIZE)).ravel()[0])
+                if max(plan["width"], plan["height"]) > size:
+                    raise ValueError(
+                        f"scene {scene.name!r}: the shadow maps need a {plan['width']}x"
+                        f"{plan['height']} texture, beyond GL_MAX_TEXTURE_SIZE {size}")
             osr._renderer.oracle_samples = samples
+            osr._renderer.oracle_snap = grid / float(1 << scene.subpixel_bits) if grid > 1 else 0.0
             rgba, eye, window_depth = osr.render(
                 pscene, RenderFlags.SKIP_CULL_FACES | RenderFlags.RGBA)
         t3 = time.perf_counter()
+        depth = np.where(window_depth >= 1.0, np.float32(np.inf), window_depth)
+        if grid > 1:
+            rgba, eye, depth = _box_downsample(rgba, eye, depth, grid)
         frame = Frame(
             color=np.ascontiguousarray(rgba[..., :3], dtype=np.float32),
-            depth=np.where(window_depth >= 1.0, np.float32(np.inf), eye),
+            depth=np.where(np.isinf(depth), np.float32(np.inf), eye).astype(np.float32),
             aovs={"mask": np.ascontiguousarray(rgba[..., 3], dtype=np.float32)},
-            passes=["upload", "forward", *(["resolve"] if samples > 1 else []), "readback"],
+            passes=["upload",
+                    *(f"shadow_map:{s['light']}:{s['size']}" for s in (plan["slots"] if plan else ())),
+                    "forward", *(["resolve"] if samples > 1 else []),
+                    *([f"downsample:{grid}x{grid}"] if grid > 1 else []), "readback"],
         )
         self.last_timings = {"import": t1 - t0, "build": t2 - t1, "gl": t3 - t2,
                              "total": time.perf_counter() - t0}
         return frame
 
     @staticmethod
-    def _build(pyrender, scene: Scene):
-        """A pyrender.Scene mirroring ``scene``."""
+    def _build(pyrender, scene: Scene, plan: dict[str, Any] | None = None):
+        """A pyrender.Scene mirroring ``scene`` (with the shadow plan for the shadow pass)."""
         bg = [float(c) for c in scene.background] + [0.0]  # alpha 0: the mask is alpha
         ps = _scene_class()(bg_color=bg, ambient_light=[float(c) for c in scene.ambient])
         c = scene.camera
@@ -1056,7 +1388,8 @@ class PyrenderRenderer(Renderer):
             node = ps.add(pyrender.PointLight(color=_f32(light.intensity), intensity=1.0),
                           pose=pose)
             node.oracle_order = order
-        light_uniforms = _light_uniforms(scene)
+        ps.oracle_shadow = plan
+        light_uniforms = _light_uniforms(scene, plan)
         for order, mesh in enumerate(scene.meshes):
             if len(mesh.indices) == 0:
                 continue

@@ -694,7 +694,7 @@ def test_capabilities_are_the_tested_ones(pyr, avail):
         "near_clip", "multiple_lights", "top_left_rule",
         "texture.nearest", "texture.bilinear", "texture.mipmap",
         "light.spot", "light.directional", "ao_map", "normal_map", "bump",
-        "envmap.latlong", "envmap.sphere"})
+        "envmap.latlong", "envmap.sphere", "shadow_map", "ssaa"})
     require(*avail)
     aniso = prr._gl_texture_limits()["anisotropic"]
     assert pyr.capabilities == PyrenderRenderer.capabilities | ({"texture.anisotropic"} if aniso else set())
@@ -737,7 +737,9 @@ def test_frame_contract(pyr, avail):
     assert np.array_equal(np.isinf(f.depth), f.aovs["mask"] == 0)
     assert not np.isnan(f.color).any()
     assert f.passes == ["upload", "forward", "readback"]
-    for samples in ("msaa8", "ssaa2"):
+    # msaa8/msaa2: llvmpipe's only count is 4; ssaa3: (i + 1/2) / 3 needs more than 8
+    # subpixel bits (the oracle refuses it too: oracle.raster.offsets_to_fixed)
+    for samples in ("msaa8", "msaa2", "ssaa3"):
         with pytest.raises(ValueError, match="samples"):
             pyr.render(Scene("x", 8, 8, CUBE_CAMERA, (rgb_cube_mesh(CUBE_MODEL),),
                              samples=samples))
@@ -782,17 +784,17 @@ def test_spot_and_directional_lights(pyr, avail, shading, limit):
     assert (only_spot.max(-1) > 0.2).sum() > 100 and (only_spot.max(-1) < 0.07).sum() > 100
 
 
-def test_shadowed_lights_and_solid_textures_are_refused(pyr, avail):
-    """Shadows (map or ray) and solid textures are not rendered: render() says so, and
-    the shadow scenes are n/a (no shadow_map / shadow.ray capability)."""
+def test_ray_traced_shadows_and_solid_textures_are_refused(pyr, avail):
+    """Ray-traced shadows and solid textures are not rendered: render() says so, and
+    those scenes are n/a (no shadow.ray capability); mapped shadows are claimed."""
     require(*avail)
     from conformance.scene import load_scene
     from oracle.scene import DirectionalLight, Shadow
 
-    sc = sphere_scene(lights=(DirectionalLight([0, -1, 0], [1, 1, 1], shadow=Shadow()),))
-    with pytest.raises(ValueError, match="shadows"):
+    sc = sphere_scene(lights=(DirectionalLight([0, -1, 0], [1, 1, 1], shadow=Shadow(method="ray")),))
+    with pytest.raises(ValueError, match="ray-traced shadows"):
         pyr.render(sc)
-    assert pyr.missing(load_scene("shadow_spot_map").requires) == ["shadow_map"]
+    assert pyr.missing(load_scene("shadow_spot_map").requires) == []
     assert pyr.missing(load_scene("shadow_directional_exact").requires) == ["shadow.ray"]
     m = sc.meshes[0]
     solid = dataclasses.replace(m, material=dataclasses.replace(m.material, solid="marble"))
@@ -837,3 +839,224 @@ def test_cube_envmap_agrees_but_at_face_seams(pyr, avail):
     assert np.count_nonzero(e > 1e-3) <= 30
     assert np.quantile(e, 0.999) < 2e-4
     assert pyr.missing(sc.requires) == ["envmap.cube"]
+
+
+# ---------------------------------------------------------------- 7. shadow maps
+def test_light_matrix_is_the_oracles():
+    """The adapter's GL light matrices (gluLookAt, glOrtho, gluPerspective written out in
+    pyrender_renderer.light_view_projection) are the oracle's light_matrix up to its
+    mirrored z, diag(1, 1, -1, 1): same window x, y and depth (z_ndc + 1) / 2 = (1 - z') / 2.
+    Cases: the library's directional and spot lights, a light straight down (up = +z)."""
+    from conformance.scene import load_scene
+    from oracle.lighting import light_matrix
+    from oracle.scene import DirectionalLight, Shadow, SpotLight
+
+    lights = [load_scene(n).scene.lights[0] for n in ("shadow_directional_map", "shadow_spot_map")]
+    lights += [DirectionalLight([0.0, -1.0, 0.0], [1, 1, 1], shadow=Shadow(extent=2.0, distance=5.0,
+                                                                           near=1.0, far=9.0)),
+               SpotLight([0.3, 3.0, -0.2], [0.3, 0.0, -0.2], [1, 1, 1], cutoff=0.4,
+                         shadow=Shadow(near=0.5, far=6.0))]
+    for light in lights:
+        mirror = np.diag([1.0, 1.0, -1.0, 1.0])
+        assert np.allclose(mirror @ prr.light_view_projection(light), light_matrix(light),
+                           rtol=0, atol=1e-12), light
+
+
+def _shadow_test_scene(kind: str, shading: str, pcf: int, size: int = 96) -> Scene:
+    """A floor (a 16 x 16 grid at y = 0) and a floating quad at y = 1, light straight down.
+
+    Directional: extent 4 over a 64^2 map, texels 1/8 world unit; spot at y = 3 with
+    cutoff 45 degrees, so the quad (2 below the light) maps x -> 16 x + 32 texels. The
+    quad's corners are multiples of 1/16 (1/8 for the directional map): its edges lie on
+    texel boundaries, every texel centre half a texel from them, and no point of the floor
+    is within the bias of the quad: the GL map and the oracle's can only agree."""
+    from oracle.primitives import grid
+    from oracle.scene import DirectionalLight, Shadow, SpotLight
+
+    gp, gi, _ = grid(6.0, 6.0, 16)
+    floor_model = rotate_x(-np.pi / 2)  # the grid faces +z; turned to face +y
+    quad = np.array([[-0.5, 1.0, -0.25], [0.75, 1.0, -0.25], [0.75, 1.0, 1.0], [-0.5, 1.0, 1.0]])
+    mat = Material(kind="blinn_phong", ka=[0.1, 0.1, 0.1], kd=[0.7, 0.6, 0.5], ks=[0.3, 0.3, 0.3],
+                   shininess=20.0, shading=shading)
+    meshes = (Mesh("floor", gp, gi, mat, normals=np.tile([0.0, 0.0, 1.0], (len(gp), 1)), model=floor_model),
+              Mesh("quad", quad, np.array([[0, 1, 2], [0, 2, 3]]), mat,
+                   normals=np.tile([0.0, 1.0, 0.0], (4, 1))))
+    shadow = Shadow(size=64, constant_bias=0.002, slope_bias=1.5, pcf=pcf, near=0.5, far=8.0,
+                    extent=4.0, center=np.zeros(3), distance=4.0)
+    if kind == "directional":
+        light = DirectionalLight([0.0, -1.0, 0.0], [1.0, 1.0, 1.0], shadow=shadow)
+    else:
+        light = SpotLight([0.0, 3.0, 0.0], [0.0, 0.0, 0.0], [9.0, 9.0, 9.0], cutoff=np.pi / 4, shadow=shadow)
+    cam = Camera(eye=[0.4, 3.5, 4.0], target=[0.0, 0.0, 0.3], up=[0, 1, 0], fov_y=np.radians(50))
+    return Scene("shadow_test", size, size, cam, meshes, lights=(light,), ambient=[1.0, 1.0, 1.0],
+                 background=BACKGROUND)
+
+
+def _unshadowed(scene: Scene) -> Scene:
+    return dataclasses.replace(scene, lights=tuple(dataclasses.replace(li, shadow=None) for li in scene.lights))
+
+
+@pytest.mark.parametrize("pcf", [1, 3])
+@pytest.mark.parametrize("shading", ["phong", "gouraud", "flat"])
+@pytest.mark.parametrize("kind", ["directional", "spot"])
+def test_shadow_map_matches_the_oracle_where_nothing_is_within_bias(pyr, avail, kind, shading, pcf):
+    """Seed "Shadow mapping" through the adapter's shadow pass and mesh.vert/mesh.frag's
+    lookup (visibility at the fragment, the vertex or the centroid, with the shading
+    frequency): where no texel centre is near an occluder edge and no surface within the
+    bias of an occluder, the shadow's effect (unshadowed minus shadowed image) equals the
+    oracle's up to float32 shading (measured max 1.2e-6; a single misclassified pixel would
+    be off by the light's whole term), and so do the images (measured max 9.5e-7 but for
+    one flat-shaded floor pixel, 3.3e-4, the same without shadows: a specular highlight at
+    a centroid in float32). The shadow is really there (>= 300 px darker than unshadowed,
+    100 with Gouraud), and PCF 3 differs from 1 (not with flat shading: the centroids are
+    far from the shadow's edges)."""
+    require(*avail)
+    sc = _shadow_test_scene(kind, shading, pcf)
+    f, o, dt = both(pyr, sc)
+    report(f"shadow {kind} {shading} pcf {pcf}", f, o, dt)
+    assert f.passes == ["upload", "shadow_map:0:64", "forward", "readback"]
+    assert mask_diff(f, o) == 0
+    lit, lit_o = pyr.render(_unshadowed(sc)), oracle_render(_unshadowed(sc))
+    effect = np.abs((lit.color - f.color).astype(np.float64) - (lit_o.color - o.color)).max(axis=-1)
+    assert effect.max() < 2e-5
+    e = color_err(f, o)
+    assert e.max() < 1e-3 and np.count_nonzero(e > 2e-5) <= 2
+    darker = (lit.color - f.color).max(axis=-1) > 0.02
+    assert darker.sum() >= 300 if shading != "gouraud" else darker.sum() >= 100
+    if pcf == 3 and shading != "flat":
+        hard = pyr.render(dataclasses.replace(sc, lights=(dataclasses.replace(
+            sc.lights[0], shadow=dataclasses.replace(sc.lights[0].shadow, pcf=1)),)))
+        assert np.count_nonzero(np.abs(hard.color - f.color).max(axis=-1) > 0.02) >= 20
+
+
+def test_outside_the_map_is_lit(pyr, avail):
+    """oracle.shadow.shadow_map_visibility: points outside the light's frustum are lit (a
+    CLAMP_TO_BORDER map of depth 1). A small map extent (1.5) leaves most of the floor
+    outside; with the quad half outside too, the images still agree with the oracle."""
+    require(*avail)
+    sc = _shadow_test_scene("directional", "phong", 1)
+    light = sc.lights[0]
+    sc = dataclasses.replace(sc, lights=(dataclasses.replace(
+        light, shadow=dataclasses.replace(light.shadow, extent=0.625)),))
+    f, o, _ = both(pyr, sc)
+    assert mask_diff(f, o) == 0
+    assert color_err(f, o).max() < 2e-5
+    lit = pyr.render(_unshadowed(sc))
+    darker = (lit.color - f.color).max(axis=-1) > 0.02
+    assert 50 <= darker.sum() < ((lit.color - pyr.render(_shadow_test_scene(
+        "directional", "phong", 1)).color).max(axis=-1) > 0.02).sum()
+
+
+def _capture_shadow_maps(monkeypatch) -> list[np.ndarray]:
+    """Wrap the renderer's shadow pass so that each render's map texture is read back."""
+    cls = prr._renderer_class()
+    maps: list[np.ndarray] = []
+    original = cls._oracle_shadow_pass
+
+    def capture(self, plan):
+        original(self, plan)
+        maps.append(self.oracle_read_shadow_maps())
+
+    monkeypatch.setattr(cls, "_oracle_shadow_pass", capture)
+    return maps
+
+
+@pytest.mark.parametrize("name", ["shadow_map_resolution", "shadow_spot_map"])
+def test_shadow_map_texels_are_the_oracles_depth_map(pyr, avail, monkeypatch, name):
+    """The GL map itself against oracle.shadow.depth_map (the same triangles and matrix):
+    texels covered by one map and not the other are rare (the oracle counts texel centres
+    on an edge for every triangle and tests float64 edges; llvmpipe snaps vertices to
+    1/256 texel and applies its fill rule; measured 0 of 4,096 and 0 of 1,048,576); where
+    both are covered the depth agrees to float32 but where the two depth tests picked other
+    triangles at an edge (measured 1 texel of the 64^2 map, 0.036 off); the slope m agrees
+    to the float32 rounding of the quad differences (measured median 9e-5, p99 1.6e-4
+    relative) but on texels at the ball's shared edges, where both triangles are within
+    5e-6 in depth and GL's test kept the other (4 of 777,930 texels, m off by up to 7x)."""
+    require(*avail)
+    from conformance.scene import load_scene
+    from oracle.lighting import light_matrix
+    from oracle.shadow import depth_map
+
+    sc = load_scene(name).scene
+    maps = _capture_shadow_maps(monkeypatch)
+    pyr.render(sc)
+    assert len(maps) == 1
+    gl = maps[0][::-1]  # image order, row 0 at the top, as the oracle's maps
+    tris = np.concatenate([(np.c_[m.positions, np.ones(len(m.positions))] @ m.model.T)[:, :3][m.indices]
+                           for m in sc.meshes])
+    depth, slope = depth_map(tris, light_matrix(sc.lights[0]), sc.lights[0].shadow.size)
+    cov_gl, cov_or = gl[..., 0] < 1.0, depth < 1.0
+    differ = int(np.count_nonzero(cov_gl != cov_or))
+    both_cov = cov_gl & cov_or
+    dz = np.abs(gl[..., 0] - depth)[both_cov]
+    same = both_cov & (np.abs(gl[..., 0] - depth) < 1e-5)
+    rel = np.abs(gl[..., 1] - slope)[same] / slope[same]
+    print(f"\n{name}: coverage differs on {differ} of {depth.size} texels, depth max {dz.max():.3g}, "
+          f"slope rel max {rel.max():.3g} (p99 {np.quantile(rel, 0.99):.3g}), "
+          f"{np.count_nonzero(both_cov & ~same)} texels with another winner")
+    assert cov_or.sum() > 0.1 * depth.size
+    assert differ <= 1e-4 * depth.size
+    assert np.quantile(dz, 0.999) < 1e-6
+    assert np.count_nonzero(rel > 1e-2) <= 1e-4 * rel.size and np.quantile(rel, 0.99) < 1e-3
+    assert np.all(gl[~cov_gl] == [1.0, 0.0])  # cleared as glClearDepth: depth 1, slope 0
+
+
+@pytest.mark.parametrize("name", ["shadow_acne", "shadow_directional_map", "shadow_map_resolution",
+                                  "shadow_peter_panning", "shadow_spot_map"])
+def test_library_shadow_scenes(pyr, avail, name):
+    """The five shadow-map scenes: measured 0 px coverage diff, 0 px whose shadow differs
+    from the oracle's (acne 6,860 shadowed px, directional 381, resolution 286, spot 497),
+    max abs 1.1e-5 (float32 shading). The bounds allow a few misclassified texels near
+    shadow edges (GL's map rasterization is not the oracle's), at most 0.1% of the image."""
+    require(*avail)
+    from conformance.scene import load_scene
+
+    sc = load_scene(name).scene
+    f, o, dt = both(pyr, sc)
+    report(name, f, o, dt)
+    assert mask_diff(f, o) == 0
+    dark_f = (pyr.render(_unshadowed(sc)).color - f.color).max(axis=-1) > 0.02
+    dark_o = (oracle_render(_unshadowed(sc)).color - o.color).max(axis=-1) > 0.02
+    assert dark_o.sum() > 200
+    assert np.count_nonzero(dark_f != dark_o) <= 1e-3 * dark_o.size
+    e = color_err(f, o)
+    assert np.count_nonzero(e > 1e-4) <= 1e-3 * e.size
+    assert np.quantile(e, 0.99) < 1e-5
+
+
+# ---------------------------------------------------------------- 8. supersampling
+@pytest.mark.parametrize("samples", ["ssaa2", "ssaa4", "ssaa8"])
+def test_ssaa_is_the_oracles_ordered_grid(pyr, avail, samples):
+    """ssaaK: K-times larger point sampling (pixel centres at the ordered grid's (i + 1/2) / K),
+    vertices snapped to the oracle's 1/256 output pixel in mesh.vert, box average; depth and
+    eye depth of the nearest sample. On the RGB cube: 0 px coverage diff (fractions exact:
+    without the snap 1, 3 and 13 px differ by one sample), max abs color 1.6e-4 and depth
+    relative 5.1e-5, 5.1e-5, 2.8e-4 for K = 2, 4, 8 (attributes interpolate on the snapped
+    triangle, the oracle's on the exact one: a shift below 1/512 px; near edge-on faces,
+    as in point sampling, up to ~6e-4). The mask takes fractional values (95 px with
+    K = 2), so edges are really supersampled."""
+    require(*avail)
+    scene = Scene("rgb_cube", 96, 64, CUBE_CAMERA, (rgb_cube_mesh(CUBE_MODEL),), samples=samples)
+    f, o, dt = both(pyr, scene)
+    report(f"cube {samples}", f, o, dt)
+    k = int(samples[4:])
+    assert f.passes == ["upload", "forward", f"downsample:{k}x{k}", "readback"]
+    assert mask_diff(f, o) == 0
+    frac = (f.aovs["mask"] > 0) & (f.aovs["mask"] < 1)
+    assert frac.sum() > 80
+    assert set(np.unique(f.aovs["mask"] * k * k)) <= set(range(k * k + 1))
+    assert color_err(f, o).max() < 1e-3
+    assert np.array_equal(np.isinf(f.depth), np.isinf(o.depth))
+    assert depth_rel_err(f, o) < 1e-3
+
+
+def test_jaggies_ssaa4_scene(pyr, avail):
+    """The library's jaggies_ssaa4 (unlit, max_abs 1e-6 for every renderer): measured 0."""
+    require(*avail)
+    from conformance.scene import load_scene
+
+    sc = load_scene("jaggies_ssaa4").scene
+    f, o, _ = both(pyr, sc)
+    assert mask_diff(f, o) == 0
+    assert color_err(f, o).max() <= 1e-6
+    assert len(np.unique(f.color[..., 0])) > 10  # intermediate values along the edge

@@ -82,6 +82,23 @@ uniform float oracle_shininess;
 uniform int oracle_specular_gate;
 uniform int oracle_textured;  // 1: Material.texture is bound to oracle_texture
 
+// Shadow maps (oracle.shadow, seed "Shadow mapping", step 2). Light i casts a mapped
+// shadow iff oracle_shadow_index[i] = s >= 0; slot s has the light's GL view-projection
+// (clip w > 0 in front of the light, window depth d = (z_ndc + 1) / 2 as glDepthRange(0, 1),
+// the oracle's (1 - z_ndc) / 2 in its mirrored z), an N x N map at rows row0 .. row0 + N - 1
+// of oracle_shadow_maps (RG32F: r the depth image from the light, cleared to 1, g the
+// winning triangle's depth slope m in depth units per texel, cleared to 0), the bias
+// (constant, slope factor) and the PCF kernel k. Texel (x, y) is centred at (x + 0.5, y + 0.5),
+// y up (the shadow pass is not mirrored).
+const int SHADOW_SLOTS = 8;
+uniform int oracle_shadow_index[MAX_POINT_LIGHTS];
+uniform mat4 oracle_shadow_vp[SHADOW_SLOTS];
+uniform int oracle_shadow_row0[SHADOW_SLOTS];
+uniform int oracle_shadow_size[SHADOW_SLOTS];
+uniform int oracle_shadow_pcf[SHADOW_SLOTS];
+uniform vec2 oracle_shadow_bias[SHADOW_SLOTS];
+uniform sampler2D oracle_shadow_maps;
+
 const int MODE_UNLIT = 0;
 const int MODE_VERTEX_COLOR = 1;
 const int MODE_PHONG = 2;
@@ -112,8 +129,53 @@ void incident(int i, vec3 x, out vec3 l, out vec3 e)
     }
 }
 
+// oracle.shadow.shadow_map_visibility: the fraction of light i reaching x (1 = lit).
+// Project x to the light's window (x_w = (x_ndc + 1) N / 2, y_w likewise); a point behind
+// the light (w <= 0), outside [0, N)^2 or outside 0 <= d <= 1 is lit. Otherwise PCF over the
+// k x k texels from floor(x_w - (k - 1) / 2), each index clamped to the map: a tap passes iff
+// d <= map + bias, bias = constant + slope_factor * m (GL 4.6 eq. 14.13, m the tap's
+// slope; the slope term only with a nonzero factor, oracle.shadow.depth_bias).
+float shadow_visibility(int i, vec3 x)
+{
+    int s = oracle_shadow_index[i];
+    if (s < 0) {
+        return 1.0;
+    }
+    vec4 c = oracle_shadow_vp[s] * vec4(x, 1.0);
+    if (!(c.w > 0.0)) {
+        return 1.0;
+    }
+    vec3 ndc = c.xyz / c.w;
+    int n = oracle_shadow_size[s];
+    float fn = float(n);
+    float xw = (ndc.x + 1.0) * 0.5 * fn;
+    float yw = (ndc.y + 1.0) * 0.5 * fn;
+    float d = (ndc.z + 1.0) * 0.5;
+    if (!(xw >= 0.0 && xw < fn && yw >= 0.0 && yw < fn && d >= 0.0 && d <= 1.0)) {
+        return 1.0;
+    }
+    int k = oracle_shadow_pcf[s];
+    float half_k = 0.5 * float(k - 1);
+    int i0 = int(floor(xw - half_k));
+    int j0 = int(floor(yw - half_k));
+    vec2 bias = oracle_shadow_bias[s];
+    float lit = 0.0;
+    for (int dj = 0; dj < k; dj++) {
+        for (int di = 0; di < k; di++) {
+            ivec2 t = ivec2(clamp(i0 + di, 0, n - 1), clamp(j0 + dj, 0, n - 1) + oracle_shadow_row0[s]);
+            vec2 texel = texelFetch(oracle_shadow_maps, t, 0).rg;
+            float b = (bias.y != 0.0) ? bias.x + bias.y * texel.g : bias.x;
+            if (d <= texel.r + b) {
+                lit += 1.0;
+            }
+        }
+    }
+    return lit / float(k * k);
+}
+
 // Seed "Blinn-Phong Reflection Model", summed over the lights:
-// L = occlusion ka Ia + sum kd E max(0, n.l) + ks E max(0, n.h)^p, E = incident(),
+// L = occlusion ka Ia + sum V (kd E max(0, n.l) + ks E max(0, n.h)^p), E = incident(),
+// V = shadow_visibility(),
 // with kd passed in: oracle_kd, or oracle_kd times the texture color (seed: the
 // texture is the diffuse coefficient k_d); occlusion the AO map's value (or 1);
 // h = normalize(v + l), v = normalize(eye - x). No n.l gate on the specular term
@@ -135,7 +197,8 @@ vec3 blinn_phong(vec3 x, vec3 n, vec3 kd, float occlusion)
         if (oracle_specular_gate != 0 && !(n_dot_l > 0.0)) {
             s = 0.0;
         }
-        radiance += kd * e * max(0.0, n_dot_l) + oracle_ks * e * s;
+        // oracle.pipeline._shade_blinn_phong: (diffuse + specular) times the visibility
+        radiance += (kd * e * max(0.0, n_dot_l) + oracle_ks * e * s) * shadow_visibility(i, x);
     }
     return radiance;
 }
@@ -149,7 +212,7 @@ vec3 diffuse_irradiance(vec3 x, vec3 n)
         vec3 l;
         vec3 e;
         incident(i, x, l, e);
-        irradiance += e * max(0.0, dot(n, l));
+        irradiance += (e * max(0.0, dot(n, l))) * shadow_visibility(i, x);
     }
     return irradiance;
 }

@@ -35,6 +35,14 @@ uniform mat4 M;
 uniform mat4 V;
 uniform mat4 P;
 
+// ssaaK (the adapter renders K times larger and box-filters): the oracle snaps vertices to
+// 1 / 2^bits of an OUTPUT pixel (oracle.raster.snap, round half up, y up from the bottom),
+// llvmpipe to 1 / 256 of a large-image pixel. With oracle_snap = K / 2^bits > 0 the window
+// position is rounded here to the oracle's grid (in the oracle's y, the framebuffer being
+// mirrored), and llvmpipe's finer grid keeps it; 0: no rounding (point, msaa4).
+uniform float oracle_snap;
+uniform vec2 oracle_viewport;  // the framebuffer's size in pixels
+
 out vec3 v_world;
 out float v_eye_depth;
 out vec3 v_normal;
@@ -75,6 +83,23 @@ uniform float oracle_shininess;
 uniform int oracle_specular_gate;
 uniform int oracle_textured;  // 1: Material.texture is bound to oracle_texture
 
+// Shadow maps (oracle.shadow, seed "Shadow mapping", step 2). Light i casts a mapped
+// shadow iff oracle_shadow_index[i] = s >= 0; slot s has the light's GL view-projection
+// (clip w > 0 in front of the light, window depth d = (z_ndc + 1) / 2 as glDepthRange(0, 1),
+// the oracle's (1 - z_ndc) / 2 in its mirrored z), an N x N map at rows row0 .. row0 + N - 1
+// of oracle_shadow_maps (RG32F: r the depth image from the light, cleared to 1, g the
+// winning triangle's depth slope m in depth units per texel, cleared to 0), the bias
+// (constant, slope factor) and the PCF kernel k. Texel (x, y) is centred at (x + 0.5, y + 0.5),
+// y up (the shadow pass is not mirrored).
+const int SHADOW_SLOTS = 8;
+uniform int oracle_shadow_index[MAX_POINT_LIGHTS];
+uniform mat4 oracle_shadow_vp[SHADOW_SLOTS];
+uniform int oracle_shadow_row0[SHADOW_SLOTS];
+uniform int oracle_shadow_size[SHADOW_SLOTS];
+uniform int oracle_shadow_pcf[SHADOW_SLOTS];
+uniform vec2 oracle_shadow_bias[SHADOW_SLOTS];
+uniform sampler2D oracle_shadow_maps;
+
 const int MODE_UNLIT = 0;
 const int MODE_VERTEX_COLOR = 1;
 const int MODE_PHONG = 2;
@@ -105,8 +130,53 @@ void incident(int i, vec3 x, out vec3 l, out vec3 e)
     }
 }
 
+// oracle.shadow.shadow_map_visibility: the fraction of light i reaching x (1 = lit).
+// Project x to the light's window (x_w = (x_ndc + 1) N / 2, y_w likewise); a point behind
+// the light (w <= 0), outside [0, N)^2 or outside 0 <= d <= 1 is lit. Otherwise PCF over the
+// k x k texels from floor(x_w - (k - 1) / 2), each index clamped to the map: a tap passes iff
+// d <= map + bias, bias = constant + slope_factor * m (GL 4.6 eq. 14.13, m the tap's
+// slope; the slope term only with a nonzero factor, oracle.shadow.depth_bias).
+float shadow_visibility(int i, vec3 x)
+{
+    int s = oracle_shadow_index[i];
+    if (s < 0) {
+        return 1.0;
+    }
+    vec4 c = oracle_shadow_vp[s] * vec4(x, 1.0);
+    if (!(c.w > 0.0)) {
+        return 1.0;
+    }
+    vec3 ndc = c.xyz / c.w;
+    int n = oracle_shadow_size[s];
+    float fn = float(n);
+    float xw = (ndc.x + 1.0) * 0.5 * fn;
+    float yw = (ndc.y + 1.0) * 0.5 * fn;
+    float d = (ndc.z + 1.0) * 0.5;
+    if (!(xw >= 0.0 && xw < fn && yw >= 0.0 && yw < fn && d >= 0.0 && d <= 1.0)) {
+        return 1.0;
+    }
+    int k = oracle_shadow_pcf[s];
+    float half_k = 0.5 * float(k - 1);
+    int i0 = int(floor(xw - half_k));
+    int j0 = int(floor(yw - half_k));
+    vec2 bias = oracle_shadow_bias[s];
+    float lit = 0.0;
+    for (int dj = 0; dj < k; dj++) {
+        for (int di = 0; di < k; di++) {
+            ivec2 t = ivec2(clamp(i0 + di, 0, n - 1), clamp(j0 + dj, 0, n - 1) + oracle_shadow_row0[s]);
+            vec2 texel = texelFetch(oracle_shadow_maps, t, 0).rg;
+            float b = (bias.y != 0.0) ? bias.x + bias.y * texel.g : bias.x;
+            if (d <= texel.r + b) {
+                lit += 1.0;
+            }
+        }
+    }
+    return lit / float(k * k);
+}
+
 // Seed "Blinn-Phong Reflection Model", summed over the lights:
-// L = occlusion ka Ia + sum kd E max(0, n.l) + ks E max(0, n.h)^p, E = incident(),
+// L = occlusion ka Ia + sum V (kd E max(0, n.l) + ks E max(0, n.h)^p), E = incident(),
+// V = shadow_visibility(),
 // with kd passed in: oracle_kd, or oracle_kd times the texture color (seed: the
 // texture is the diffuse coefficient k_d); occlusion the AO map's value (or 1);
 // h = normalize(v + l), v = normalize(eye - x). No n.l gate on the specular term
@@ -128,7 +198,8 @@ vec3 blinn_phong(vec3 x, vec3 n, vec3 kd, float occlusion)
         if (oracle_specular_gate != 0 && !(n_dot_l > 0.0)) {
             s = 0.0;
         }
-        radiance += kd * e * max(0.0, n_dot_l) + oracle_ks * e * s;
+        // oracle.pipeline._shade_blinn_phong: (diffuse + specular) times the visibility
+        radiance += (kd * e * max(0.0, n_dot_l) + oracle_ks * e * s) * shadow_visibility(i, x);
     }
     return radiance;
 }
@@ -142,7 +213,7 @@ vec3 diffuse_irradiance(vec3 x, vec3 n)
         vec3 l;
         vec3 e;
         incident(i, x, l, e);
-        irradiance += e * max(0.0, dot(n, l));
+        irradiance += (e * max(0.0, dot(n, l))) * shadow_visibility(i, x);
     }
     return irradiance;
 }
@@ -153,6 +224,13 @@ void main()
     mat4 model = M * inst_m;
     vec4 wp = model * vec4(position, 1.0);
     gl_Position = P * V * wp;
+    if (oracle_snap > 0.0 && gl_Position.w > 0.0) {
+        vec2 win = (gl_Position.xy / gl_Position.w + 1.0) * 0.5 * oracle_viewport;
+        win.y = oracle_viewport.y - win.y;
+        win = floor(win / oracle_snap + 0.5) * oracle_snap;
+        win.y = oracle_viewport.y - win.y;
+        gl_Position.xy = (win / (0.5 * oracle_viewport) - 1.0) * gl_Position.w;
+    }
     v_world = wp.xyz / wp.w;
     vec4 eye = V * wp;
     v_eye_depth = -eye.z / eye.w;  // Frame.depth: linear eye depth along -z
