@@ -18,7 +18,7 @@ The seed's rasterization pipeline, in order:
    with a mipmapping filter; shadow-casting lights build ``shadow_map:K:SIZE`` (or trace
    ``shadow_ray:K``) only when present.
 5. ``resolve``: average of the samples of a pixel (a box filter over the pixel; only
-   with more than one sample); ``analytic_coverage`` instead for ``samples = "analytic"``.
+   with more than one sample); ``analytic_coverage_fast`` instead for ``samples = "analytic"``.
 
 ``Frame.passes`` lists what was built and ``Frame.work`` what it cost, so a test can show
 that a scene without a feature pays nothing for it.
@@ -37,7 +37,7 @@ from oracle import texture as tx
 from oracle.interpolate import barycentric, perspective_correct, perspective_correct_derivatives
 from oracle.lighting import Shadows, incident
 from oracle.raster import (
-    analytic_coverage,
+    analytic_coverage_fast,
     offsets_to_fixed,
     parse_samples,
     rasterize_batch,
@@ -513,9 +513,12 @@ def _analytic(scene: Scene, screen: NDArray, prims: _Primitives, passes: list[st
 
     Exact for flat-colored (unlit, untextured) triangles that do not overlap on screen,
     which is what it is for (edges, fans, stars): ``color = sum_t a_t c_t + (1 - sum a_t) bg``
-    with ``a_t`` the exact area of triangle t in the pixel (:func:`oracle.raster.
-    analytic_coverage`). Overlapping triangles would need hidden-surface removal inside each
-    pixel; the oracle refuses them (sum of areas > 1) rather than approximate.
+    with ``a_t`` the exact area of triangle t in the pixel. The area comes from
+    :func:`oracle.raster.analytic_coverage_fast` (closed form per pixel column, 20-40x faster),
+    which ``tests/oracle/test_raster.py`` holds equal to the literal polygon clipping of
+    :func:`oracle.raster.analytic_coverage` to 1e-12. Overlapping triangles would need
+    hidden-surface removal inside each pixel; the oracle refuses them (sum of areas > 1)
+    rather than approximate.
     """
     for mesh in scene.meshes:
         if mesh.material.kind != "unlit" or mesh.material.texture is not None or mesh.material.environment:
@@ -525,7 +528,7 @@ def _analytic(scene: Scene, screen: NDArray, prims: _Primitives, passes: list[st
     area = np.zeros((h, w))
     color = np.zeros((h, w, 3))
     for t in range(len(screen)):
-        a = analytic_coverage(screen[t], w, h)
+        a = analytic_coverage_fast(screen[t], w, h)
         area += a
         color += a[..., None] * scene.meshes[prims.mesh[t]].material.color
         work["analytic_pixels"] = work.get("analytic_pixels", 0) + int(np.count_nonzero(a))
