@@ -7,16 +7,36 @@ Dr.Jit 1.5.0, see ``tests/conformance/test_mitsuba.py``):
   ``jitter=False`` and a ``box`` reconstruction filter: one ray through the center of each
   pixel, so coverage equals a rasterizer's point sampling and the image does not depend on
   a seed.
+* Sample patterns (``msaaN``, ``ssaaK``): one render per sample position of
+  :func:`oracle.raster.sample_offsets` (Vulkan's standard locations, an ordered grid), the
+  rays moved off the pixel center by a shifted principal point (perspective:
+  ``principal_point_offset = (dx / W, -dy / H)``, Mitsuba's film y runs down) or a camera
+  translated by the offset in world units (orthographic); resolved as the oracle does:
+  the mean color (background where a sample misses), the coverage fraction, the depth of
+  the nearest sample. MSAA shades each primitive once per pixel at the pixel center
+  (OpenGL 4.6 14.3.1), so under ``msaaN`` the integrator cuts the center ray with the
+  plane of the triangle each sample hit and evaluates color, ka and depth there
+  (barycentrics extrapolated beyond the triangle where the center is outside it): a
+  ``PreliminaryIntersection`` at that point, Mitsuba's own ``compute_surface_interaction``
+  (unshadowed integrator only; ``msaa`` is dropped with ``direct``). ``ssaaK`` shades each
+  sample. Measured: jaggies msaa4/ssaa4 exact, zbuffer_interpenetrating_msaa4 6e-8 with depth
+  1e-7 relative (per-sample depth was 2e-3 off), sphere_msaa4 p99 3e-7. What differs is the
+  oracle's vertex snapping to 1/256 px, which a ray tracer does not do: a sample within
+  ~1/512 px of an edge can fall the other way (slivers_msaa4: 2 px off by one sample of 4,
+  both agreeing with the oracle at 16 subpixel bits). The top-left rule (ties exactly on
+  a shared edge) has no ray-tracing counterpart: ``top_left_rule`` is not claimed.
 * Camera: ``perspective`` with ``fov_axis='y'`` and ``to_world = look_at(eye, target, up)``
   is the GL/oracle camera (unmirrored, row 0 at the top). Rays start on the near plane and
   end on the far plane, so near/far clipping is planar as in GL. ``orthographic`` views
   the camera-space square [-1, 1] wide and 2/aspect tall, so ``to_world`` is scaled in x
   and y by ``ortho_height * aspect / 2``.
-* Depth: linear eye depth from the ``position`` AOV times the view matrix (the ``aov``
-  integrator's own ``depth`` is the ray distance from the near plane, not eye z).
-  The hit mask is where the ``depth`` AOV (ray distance, 0 for a miss) is positive; the
-  film's alpha is not usable: in scalar variants ``path`` with ``max_depth=1`` exits
-  before it marks non-emitting hits valid.
+* Depth: linear eye depth of a world position times the view matrix. The unshadowed
+  integrator reports the point where it evaluated the color (the hit, or under MSAA the
+  pixel center on the hit primitive), ka there and a hit flag as its own AOVs
+  (``cpos``, ``calb``, ``hit``). With ``direct`` they come from the ``aov`` integrator's
+  ``position`` and ``albedo``, and the hit mask is where its ``depth`` AOV (ray distance,
+  0 for a miss; not eye z) is positive; the film's alpha is not usable: in scalar variants
+  ``path`` with ``max_depth=1`` exits before it marks non-emitting hits valid.
 * ``unlit`` and ``vertex_color``: the mesh is an ``area`` emitter whose radiance is a
   constant or a ``mesh_attribute`` texture, with a black BSDF. An area emitter is
   one-sided, so faces are re-wound to face the camera (a planar triangle is seen from one
@@ -27,10 +47,25 @@ Dr.Jit 1.5.0, see ``tests/conformance/test_mitsuba.py``):
   n.h)^p``. No ``cos(theta_i) > 0`` gate (a rasterizer shades silhouette pixels whose
   interpolated normal faces away); the specular gate only with ``material.specular_gate``.
   Ambient ``ka Ia`` has no Mitsuba counterpart: the BSDF reports ``ka`` as its diffuse
-  reflectance, read back through the ``albedo`` AOV, and ``ka Ia`` is added afterwards.
+  reflectance, read back as an AOV (above), and ``ka Ia`` is added afterwards.
   Phong shading = Mitsuba's interpolated vertex normals; flat shading = no vertex normals
-  (Mitsuba's face normal). For orthographic cameras the BSDF takes v towards the eye point
-  (``viewer``), as the oracle does, not the ray's constant reverse direction.
+  (Mitsuba's face normal). For orthographic cameras the BSDF takes v towards the eye
+  point (``viewer``), as the oracle does, not the ray's constant reverse direction.
+  Gouraud shading (seed "Gouraud"): the adapter lights each
+  vertex with its own code of the seed's formula (:func:`gouraud_colors`, float64, the
+  oracle's world normals) and the mesh is an area emitter whose radiance is that
+  ``mesh_attribute``, interpolated by Mitsuba's barycentrics (perspective-correct, as the
+  oracle's); ambient is in the vertex colors (the black BSDF reports ka = 0). Not with
+  shadowed lights (visibility at the vertices is not traced: raises).
+* Detail maps (phong meshes; the oracle filters them bilinearly on level 0, so do the
+  bitmaps, whatever the texture's filters): an AO map multiplies the reported ka (``ka Ia
+  AO``); a normal map or a height map (bump) replaces the BSDF's shading normal at the hit's
+  uv, in the tangent frame of per-face ``dp/du``, ``dp/dv`` (:func:`face_tangents`,
+  Lengyel's formula on world positions and uvs) orthonormalized against the interpolated
+  normal (Gram-Schmidt, B's sign from dp/dv): ``normalize(TBN (2 rgb - 1))``, or the seed's
+  ``normalize(N - c (h(u + 1/w) - h) T - c (h(v + 1/h) - h) B)`` (one texel forward
+  differences of the bilinear height, three bitmap lookups). Measured against the
+  oracle's scenes: 3.2e-6 (bump), 9.3e-6 (normal map), 2.3e-5 (AO).
 * Textures (magnification, and minification without mipmaps: all that ``bitmap`` can do):
   ``Material.texture`` becomes a ``bitmap`` from the in-memory image, premultiplied by
   ``kd`` (``blinn_phong``: the BSDF's ``kd_texture`` replaces kd; ambient stays ``ka Ia``,
@@ -102,6 +137,7 @@ from typing import Any
 import numpy as np
 
 from conformance.renderers.base import Renderer, RendererUnavailable
+from oracle.raster import parse_samples, sample_offsets
 from oracle.scene import DirectionalLight, EnvironmentMap, Frame, Mesh, PointLight, Scene, SpotLight, Texture
 from oracle.shading import vertex_normals
 from oracle.transform import normal_matrix
@@ -124,6 +160,8 @@ LIBLLVM19_PATTERNS = (
 )
 #: Environment-map kinds drawn through the unshadowed integrator (not with ``direct``).
 ENVMAP_CAPABILITIES = frozenset({"envmap.latlong"})
+#: Capabilities that live in the unshadowed (Python) integrator, dropped with ``direct``.
+UNSHADOWED_CAPABILITIES = ENVMAP_CAPABILITIES | {"msaa"}
 #: Integrators: ``auto`` = ``unshadowed`` in llvm variants, ``direct`` otherwise.
 INTEGRATORS = ("auto", "unshadowed", "direct")
 
@@ -266,17 +304,60 @@ def _register_plugins(mi: Any, dr: Any, variant: str) -> None:
             self.gate = bool(props.get("specular_gate", False))
             self.viewer = (opaque(mi.Point3f, [float(c) for c in props.get("viewer")])
                            if "viewer" in props else None)
+            # optional detail maps (bilinear bitmaps at the hit's uv): an AO map scales ka; a
+            # normal map or a height map (bump) replaces the shading normal (face_t / face_b tangents)
+            self.ao_texture = props.get("ao_texture", None)
+            self.normal_texture = props.get("normal_texture", None)
+            self.bump_texture = props.get("bump_texture", None)
+            self.bump_scale = opaque(mi.Float, [float(props.get("bump_scale", 1.0))])
+            self.bump_du = opaque(mi.Float, [float(props.get("bump_du", 0.0))])
+            self.bump_dv = opaque(mi.Float, [float(props.get("bump_dv", 0.0))])
             flags = (mi.BSDFFlags.DiffuseReflection | mi.BSDFFlags.GlossyReflection
                      | mi.BSDFFlags.FrontSide | mi.BSDFFlags.BackSide)
             self.m_flags = flags
             self.m_components = [flags]
 
+        def _lookup(self, tex: Any, si: Any, du: Any, dv: Any, active: Any) -> Any:
+            """A texture at ``uv + (du, dv)`` (bitmap textures read only ``si.uv``)."""
+            at = dr.zeros(mi.SurfaceInteraction3f, dr.width(si.uv))
+            at.uv = si.uv + mi.Point2f(du, dv)
+            return tex.eval(at, active)
+
+        def _detail_normal(self, si: Any, active: Any) -> Any:
+            """The shading normal in the local frame: (0, 0, 1), or the normal or bump map's.
+
+            Tangent frame (Gram-Schmidt): ``T = normalize(t - (N.t) N)``, ``B = w N x T`` with
+            ``w = sign((N x T) . b)``, ``t``, ``b`` the face's ``dp/du``, ``dp/dv``. Normal map:
+            ``normalize(TBN (2 rgb - 1) normalized)``. Bump (seed "Bump mapping", 3D form):
+            ``normalize(N - c (h(u + 1/w, v) - h) T - c (h(u, v + 1/h) - h) B)``, one texel
+            forward differences of the bilinearly filtered height.
+            """
+            if self.normal_texture is None and self.bump_texture is None:
+                return mi.Vector3f(0.0, 0.0, 1.0)
+            t = mi.Vector3f(si.shape.eval_attribute_3("face_t", si, active))
+            b = mi.Vector3f(si.shape.eval_attribute_3("face_b", si, active))
+            n = mi.Vector3f(0.0, 0.0, 1.0)
+            t = si.to_local(t)
+            b = si.to_local(b)
+            t = dr.normalize(t - dr.dot(n, t) * n)
+            bb = dr.cross(n, t)
+            bb = dr.select(dr.dot(bb, b) < 0, -bb, bb)
+            if self.normal_texture is not None:
+                c = mi.Vector3f(self._lookup(self.normal_texture, si, 0.0, 0.0, active))
+                local = dr.normalize(2.0 * c - 1.0)
+                return dr.normalize(t * local.x + bb * local.y + n * local.z)
+            h0 = self._lookup(self.bump_texture, si, 0.0, 0.0, active).x
+            hu = self._lookup(self.bump_texture, si, self.bump_du, 0.0, active).x
+            hv = self._lookup(self.bump_texture, si, 0.0, self.bump_dv, active).x
+            return dr.normalize(n - self.bump_scale * (hu - h0) * t - self.bump_scale * (hv - h0) * bb)
+
         def _value(self, si: Any, wo: Any, active: Any = True) -> Any:
             wi = si.wi if self.viewer is None else si.to_local(dr.normalize(self.viewer - si.p))
-            cos_o = mi.Frame3f.cos_theta(wo)
+            nl = self._detail_normal(si, active)
+            cos_o = dr.dot(nl, wo)
             s = wi + wo
             s2 = dr.squared_norm(s)
-            n_dot_h = dr.select(s2 > 0, s.z * dr.rsqrt(dr.maximum(s2, 1e-30)), 0.0)
+            n_dot_h = dr.select(s2 > 0, dr.dot(nl, s) * dr.rsqrt(dr.maximum(s2, 1e-30)), 0.0)
             n_dot_h = dr.maximum(n_dot_h, 0.0)
             if self.p_value == 0:
                 lobe = mi.Float(1.0)  # max(0, n.h)^0 = 1 (NumPy's 0**0)
@@ -308,8 +389,10 @@ def _register_plugins(mi: Any, dr: Any, variant: str) -> None:
             return bs, weight
 
         def eval_diffuse_reflectance(self, si: Any, active: Any = True) -> Any:
-            # Read back through the `albedo` AOV: the ambient coefficient ka.
-            return dr.select(active, self.ka, 0.0)
+            # Read back as the ambient coefficient ka (times the AO map's value: k_a I_a AO)
+            ka = self.ka if self.ao_texture is None else self.ka * self._lookup(self.ao_texture, si, 0.0, 0.0,
+                                                                                active).x
+            return dr.select(active, ka, 0.0)
 
         def to_string(self) -> str:
             return f"BlinnPhongBSDF[kd={self.kd}, ks={self.ks}, p={self.p_value}, gate={self.gate}]"
@@ -346,17 +429,62 @@ def _register_plugins(mi: Any, dr: Any, variant: str) -> None:
                 self.eye = opaque(mi.Point3f, [float(c) for c in props.get("eye", [0.0] * 3)])
                 self.shadowed = {x for x in str(props.get("shadowed", "")).split(",") if x}
                 self.envs = [props.get(f"env_{k}") for k in range(int(props.get("env_count", 0)))]
+                # MSAA: evaluate at the pixel center on the primitive the sample ray hit
+                self.center = bool(props.get("center", False))
+                self.ortho = bool(props.get("ortho", False))
+                self.fwd = opaque(mi.Vector3f, [float(c) for c in props.get("fwd", [0.0, 0.0, -1.0])])
+                self.shift = opaque(mi.Vector3f, [float(c) for c in props.get("shift", [0.0] * 3)])
+
+            def _at_center(self, ray: Any, si: Any, valid: Any) -> Any:
+                """The hit primitive's surface interaction at the pixel center's ray (extrapolated
+                beyond the triangle where the center lies outside it), as a rasterizer's MSAA
+                shades a primitive once per pixel at the center (OpenGL 4.6 14.3.1): the center
+                ray ``d / (d . fwd) - shift`` from the eye (perspective: ``shift`` is the sample's
+                offset from the center on the plane at unit distance) or ``o - shift`` along
+                ``d`` (orthographic), cut with the triangle's plane; barycentrics
+                ``p - p0 = b1 e1 + b2 e2`` by the normal equations."""
+                p0 = mi.Point3f(si.shape.eval_attribute_3("face_p0", si, valid))
+                e1 = mi.Vector3f(si.shape.eval_attribute_3("face_e1", si, valid))
+                e2 = mi.Vector3f(si.shape.eval_attribute_3("face_e2", si, valid))
+                if self.ortho:
+                    o, d = ray.o - self.shift, mi.Vector3f(ray.d)
+                else:
+                    o, d = mi.Point3f(self.eye), dr.normalize(ray.d / dr.dot(ray.d, self.fwd) - self.shift)
+                ng = dr.cross(e1, e2)
+                denom = dr.dot(d, ng)
+                ok = valid & (dr.abs(denom) > 1e-20)
+                t = dr.dot(p0 - o, ng) / dr.select(ok, denom, 1.0)
+                r = o + t * d - p0
+                d11, d12, d22 = dr.dot(e1, e1), dr.dot(e1, e2), dr.dot(e2, e2)
+                r1, r2 = dr.dot(r, e1), dr.dot(r, e2)
+                det = d11 * d22 - d12 * d12
+                ok &= det > 0
+                det = dr.select(ok, det, 1.0)
+                pi = dr.zeros(mi.PreliminaryIntersection3f, dr.width(t))
+                pi.valid = ok
+                pi.t = t
+                pi.prim_uv = mi.Point2f((d22 * r1 - d12 * r2) / det, (d11 * r2 - d12 * r1) / det)
+                pi.prim_index = si.prim_index
+                pi.shape = si.shape
+                si_c = pi.compute_surface_interaction(mi.Ray3f(o, d), mi.RayFlags.All, ok)
+                return dr.select(ok, si_c, si)
 
             def sample(self, scene: Any, sampler: Any, ray: Any, medium: Any = None,
                        active: Any = True) -> Any:
                 si = scene.ray_intersect(mi.Ray3f(ray), active)
                 valid = mi.Bool(active) & si.is_valid()
+                if self.center:
+                    si = self._at_center(ray, si, valid)
                 result = mi.Spectrum(0.0)
                 emitter = si.emitter(scene, valid)
                 result += dr.select(valid, emitter.eval(si, valid), 0.0)
                 if self.envs:
                     result += self._reflection(si, valid)
                 bsdf = si.bsdf(ray)
+                # where the color is evaluated (the hit, or the pixel center under MSAA) and the
+                # BSDF's ambient coefficient there: the adapter's depth and ka I_a
+                pos = dr.select(valid, si.p, 0.0)
+                alb = dr.select(valid, bsdf.eval_diffuse_reflectance(si, valid), 0.0)
                 flat = valid & (si.shape.eval_attribute_1("face_flat", si, valid) > 0.5)
                 centroid = mi.Point3f(si.shape.eval_attribute_3("face_centroid", si, valid))
                 si.p = dr.select(flat, centroid, si.p)
@@ -373,7 +501,8 @@ def _register_plugins(mi: Any, dr: Any, variant: str) -> None:
                     else:
                         lit = valid
                     result += dr.select(lit, value, 0.0)
-                return result, valid, []
+                hit = dr.select(valid, 1.0, 0.0)
+                return result, valid, [pos.x, pos.y, pos.z, alb.x, alb.y, alb.z, hit]
 
             def _reflection(self, si: Any, valid: Any) -> Any:
                 env_id = si.shape.eval_attribute_1("face_env", si, valid)
@@ -390,13 +519,23 @@ def _register_plugins(mi: Any, dr: Any, variant: str) -> None:
                 return out
 
             def aov_names(self) -> list[str]:
-                return []
+                return ["cpos.X", "cpos.Y", "cpos.Z", "calb.R", "calb.G", "calb.B", "hit.T"]
 
             def to_string(self) -> str:
                 return "UnshadowedIntegrator[]"
 
         mi.register_integrator(_INTEGRATOR_PLUGIN, lambda props: UnshadowedIntegrator(props))
     _REGISTERED.add(variant)
+
+
+def _camera_axes(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unit right, up and forward vectors of the camera (``look_at``'s frame)."""
+    cam = scene.camera
+    fwd = cam.target - cam.eye
+    fwd = fwd / np.linalg.norm(fwd)
+    right = np.cross(fwd, cam.up)
+    right /= np.linalg.norm(right)
+    return right, np.cross(right, fwd), fwd
 
 
 def _world_normals(mesh: Mesh) -> np.ndarray:
@@ -458,7 +597,7 @@ def latlong_for_mitsuba(img: np.ndarray) -> np.ndarray:
 ENV_TO_WORLD = np.diag([-1.0, 1.0, -1.0, 1.0])
 
 
-def _bitmap(mi: Any, tex: Texture, scale: np.ndarray) -> dict[str, Any]:
+def _bitmap(mi: Any, tex: Texture, scale: np.ndarray, filt: str | None = None) -> dict[str, Any]:
     """A ``bitmap`` texture of ``scale * tex.image`` (float32, ``raw``: linear, no sRGB).
 
     Rows are flipped: Mitsuba's v = 0 is the stored image's row 0, the oracle's is the
@@ -468,13 +607,63 @@ def _bitmap(mi: Any, tex: Texture, scale: np.ndarray) -> dict[str, Any]:
     in-memory ``mi.Bitmap`` rather than a ``data`` tensor: load_dict probes tensors with a
     leading dimension of 3 as colors and prints nanobind conversion warnings.
     """
-    img = (np.asarray(tex.image, np.float64) * scale)[::-1]
+    img = np.asarray(tex.image, np.float64)
+    if img.ndim == 2 or img.shape[-1] == 1:  # one channel (height, AO): the same in r, g and b
+        img = np.repeat(img.reshape(img.shape[0], img.shape[1], 1), 3, axis=-1)
+    img = (img * scale)[::-1]
     if img.shape[0] == 1:
         img = np.repeat(img, 2, axis=0)
     if img.shape[1] == 1:
         img = np.repeat(img, 2, axis=1)
     return {"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(img, np.float32)), "raw": True,
-            "filter_type": _FILTER_TYPES[tex.mag_filter], "wrap_mode": _WRAP_MODES[tex.wrap]}
+            "filter_type": _FILTER_TYPES[filt or tex.mag_filter], "wrap_mode": _WRAP_MODES[tex.wrap]}
+
+
+def gouraud_colors(scene: Scene, mat: Any, pos: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Per-vertex colors of the seed's Blinn-Phong (the adapter's own code, float64):
+    ``ka Ia + sum_lights kd E max(0, n.l) + ks E max(0, n.h)^p``, ``h = normalize(v + l)``,
+    ``v`` towards the eye point; ``E = I / r^2`` (point; spot inside its hard cone
+    ``-l . axis >= cos(cutoff)``, else 0) or the irradiance (directional, ``l = -direction``).
+    Where ``v + l = 0`` there is no h and the specular term is 0; with ``specular_gate`` it
+    is 0 where ``n.l <= 0``."""
+    out = np.broadcast_to(mat.ka * scene.ambient, pos.shape).copy()
+    to_eye = scene.camera.eye - pos
+    v = to_eye / np.linalg.norm(to_eye, axis=-1, keepdims=True)
+    for light in scene.lights:
+        if isinstance(light, DirectionalLight):
+            l_dir = np.broadcast_to(-light.direction / np.linalg.norm(light.direction), pos.shape)
+            energy = np.broadcast_to(light.intensity, pos.shape)
+        else:
+            to_l = light.position - pos
+            r2 = np.sum(to_l * to_l, axis=-1, keepdims=True)
+            l_dir = to_l / np.sqrt(r2)
+            energy = light.intensity / r2
+            if isinstance(light, SpotLight):
+                energy = energy * (np.sum(-l_dir * light.axis, axis=-1, keepdims=True) >= math.cos(light.cutoff))
+        n_dot_l = np.sum(normals * l_dir, axis=-1, keepdims=True)
+        half = v + l_dir
+        length = np.linalg.norm(half, axis=-1, keepdims=True)
+        n_dot_h = np.where(length > 1e-12, np.sum(normals * half, axis=-1, keepdims=True)
+                           / np.maximum(length, 1e-300), 0.0)
+        lobe = np.maximum(n_dot_h, 0.0) ** mat.shininess
+        if mat.specular_gate:
+            lobe = np.where(n_dot_l > 0, lobe, 0.0)
+        out += mat.kd * energy * np.maximum(n_dot_l, 0.0) + mat.ks * energy * lobe
+    return out
+
+
+def face_tangents(p: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-face ``dp/du``, ``dp/dv`` (F, 3) from world triangles p (F, 3, 3) and their uvs
+    (F, 3, 2): ``[T B] = [e1 e2] [[du1, du2], [dv1, dv2]]^-1`` (Lengyel 2001), ``e1 = p1 - p0``,
+    ``e2 = p2 - p0``. Raises where a face's uv area is zero (no tangent frame)."""
+    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    d1, d2 = uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]
+    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
+    if np.any(det == 0):
+        raise ValueError("mesh uvs: a face has zero uv area, so a normal or bump map has no tangent frame")
+    t = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) / det[:, None]
+    b = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) / det[:, None]
+    return t, b
 
 
 def _facing_camera(scene: Scene, pos: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -533,9 +722,10 @@ class MitsubaRenderer(Renderer):
     variants, where Python integrators crash) or ``direct`` (Mitsuba's own, with shadow
     rays: tessellated spheres self-shadow near the terminator). With ``direct``,
     ``availability()`` drops ``envmap.latlong`` from the instance's capabilities (its
-    reflection lookup lives in the Python integrator). Not claimed: ``shadow_map`` (a ray
-    tracer has none), ``envmap.cube`` / ``envmap.sphere`` (no such emitter), ``bump``,
-    ``normal_map``, ``solid_texture``, ``ao_map`` (not implemented; they raise).
+    reflection lookup lives in the Python integrator) and ``msaa`` (the pixel-center
+    evaluation lives there too). Not claimed: ``shadow_map`` (a ray tracer has none),
+    ``top_left_rule`` (no ties on shared edges to break), ``envmap.cube`` (no such
+    emitter), ``solid_texture`` (not implemented; it raises), ``analytic`` coverage.
     """
 
     name = "mitsuba"
@@ -543,7 +733,7 @@ class MitsubaRenderer(Renderer):
         "coverage", "depth", "perspective", "orthographic", "vertex_color", "unlit",
         "blinn_phong", "phong_shading", "flat_shading", "near_clip", "multiple_lights",
         "texture.nearest", "texture.bilinear", "light.spot", "light.directional", "shadow.ray",
-        *ENVMAP_CAPABILITIES,
+        "msaa", "ssaa", "gouraud_shading", "ao_map", "normal_map", "bump", *ENVMAP_CAPABILITIES,
     })
 
     def __init__(self, integrator: str = "auto") -> None:
@@ -562,8 +752,8 @@ class MitsubaRenderer(Renderer):
             integrator = self.integrator
         except ValueError as e:
             return False, str(e)
-        if integrator == "direct":  # environment reflections need the Python integrator
-            self.capabilities = type(self).capabilities - ENVMAP_CAPABILITIES
+        if integrator == "direct":  # environment reflections and MSAA need the Python integrator
+            self.capabilities = type(self).capabilities - UNSHADOWED_CAPABILITIES
         return True, ""
 
     def info(self) -> dict[str, str]:
@@ -594,7 +784,42 @@ class MitsubaRenderer(Renderer):
         mi, dr = _import_mitsuba()
         integrator = self.integrator
         self._check(scene, integrator)
-        sensor = self._sensor(mi, scene)
+        kind, _ = parse_samples(scene.samples)
+        # one render per sample position (pixel center for point sampling), resolved as the oracle does
+        offsets = sample_offsets(scene.samples)
+        colors, depths, masks = [], [], []
+        passes: list[str] = []
+        for k, off in enumerate(offsets):
+            color, depth, mask, passes_k = self._render_at(mi, scene, integrator, off, center=kind == "msaa")
+            colors.append(color)
+            depths.append(depth)
+            masks.append(mask)
+            if k == 0:
+                passes.extend(passes_k)
+        t1 = time.perf_counter()
+        if len(offsets) > 1:
+            passes.append(f"mitsuba:samples:{scene.samples}:{len(offsets)}_renders")
+            passes.append("resolve")
+        # resolve: the box filter over the samples (background where a sample missed); depth of
+        # the nearest sample (window depth is monotonic in eye depth), inf where none hit
+        color = np.mean(colors, axis=0)
+        depth = np.min(depths, axis=0)
+        mask = np.mean(masks, axis=0)
+        self.last_times = {"total_s": time.perf_counter() - t0, "mitsuba_s": t1 - t0}
+        return Frame(
+            color=color.astype(np.float32),
+            depth=depth.astype(np.float32),
+            aovs={"mask": mask.astype(np.float32)},
+            passes=passes,
+        )
+
+    def _render_at(self, mi: Any, scene: Scene, integrator: str, offset: np.ndarray,
+                   center: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
+        """Color (H, W, 3), eye depth (inf on a miss), hit mask and passes of one ray per pixel
+        through the point ``offset`` (y up, from the pixel's bottom-left corner; (0.5, 0.5) is
+        the center). ``center`` (unshadowed integrator only): color and depth of the primitive
+        the ray hits, evaluated at the pixel center (MSAA)."""
+        sensor = self._sensor(mi, scene, offset)
         aovs = "pos:position,alb:albedo,hit:depth"
         passes: list[str] = []
         envs = _environments(scene)
@@ -602,14 +827,21 @@ class MitsubaRenderer(Renderer):
             shapes = self._shapes(mi, scene, emitting=True, envs=envs)
             lights = self._lights(mi, scene.lights)
             shadowed = [f"light_{k}" for k, light in enumerate(scene.lights) if light.shadow is not None]
-            inner: dict[str, Any] = {"type": _INTEGRATOR_PLUGIN, "eye": scene.camera.eye.tolist(),
-                                     "shadowed": ",".join(shadowed), "env_count": len(envs)}
+            right, upv, fwd = _camera_axes(scene)
+            cam = scene.camera
+            # one pixel at unit distance (perspective) or in world units (orthographic), square pixels
+            px = (2.0 * math.tan(cam.fov_y / 2.0) if cam.kind == "perspective" else cam.ortho_height) / scene.height
+            shift = px * ((offset[0] - 0.5) * right + (offset[1] - 0.5) * upv)
+            inner: dict[str, Any] = {"type": _INTEGRATOR_PLUGIN, "eye": cam.eye.tolist(),
+                                     "shadowed": ",".join(shadowed), "env_count": len(envs),
+                                     "center": center, "ortho": cam.kind == "orthographic",
+                                     "fwd": fwd.tolist(), "shift": shift.tolist()}
             for k, env in enumerate(envs):
                 inner[f"env_{k}"] = self._envmap(mi, env)
                 passes.append(f"mitsuba:envmap:{k}:{env.kind}")
-            out = self._render(mi, sensor, {**shapes, **lights}, {
-                "type": "aov", "aovs": aovs, "integrator": inner})
-            passes.append("mitsuba:aov+gfx_unshadowed")
+            # the integrator's own AOVs: position and ka where it evaluated the color, and the hit
+            out = self._render(mi, sensor, {**shapes, **lights}, inner)
+            passes.append("mitsuba:gfx_unshadowed")
             passes.extend(f"mitsuba:shadow_ray:{s.removeprefix('light_')}" for s in shadowed)
             rgb = out[..., :3]
         else:
@@ -624,8 +856,7 @@ class MitsubaRenderer(Renderer):
                     "type": "direct", "emitter_samples": 1, "bsdf_samples": 0})
                 rgb += lit[..., :3]
                 passes.append(f"mitsuba:direct(light {k})")
-        t1 = time.perf_counter()
-        if out.shape[-1] != 11:  # R G B A, pos.XYZ, alb.RGB, hit.T
+        if out.shape[-1] != 11:  # R G B A, pos.XYZ, alb.RGB, hit (depth, or 1 for a hit)
             raise RuntimeError(f"mitsuba: expected 11 output channels, got {out.shape[-1]}")
         mask = out[..., 10] > 0
         pos = out[..., 4:7].astype(np.float64)
@@ -635,32 +866,34 @@ class MitsubaRenderer(Renderer):
         view = scene.camera.view()
         eye_z = pos @ view[2, :3] + view[2, 3]
         depth = np.where(mask, -eye_z, np.inf)
-        self.last_times = {"total_s": time.perf_counter() - t0, "mitsuba_s": t1 - t0}
-        return Frame(
-            color=color.astype(np.float32),
-            depth=depth.astype(np.float32),
-            aovs={"mask": mask.astype(np.float32)},
-            passes=passes,
-        )
+        return color, depth, mask.astype(np.float64), passes
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
     def _check(scene: Scene, integrator: str) -> None:
-        if scene.samples != "point":
-            raise ValueError(f"scene {scene.name!r}: samples {scene.samples!r} not supported by "
-                             "the mitsuba adapter (point sampling only; no MSAA/SSAA)")
+        if parse_samples(scene.samples)[0] == "msaa" and integrator != "unshadowed":
+            raise ValueError(f"scene {scene.name!r}: samples {scene.samples!r} (MSAA: shading at the pixel center) "
+                             f"needs the unshadowed integrator (an llvm variant), not {integrator!r}")
+        if parse_samples(scene.samples)[0] == "analytic":
+            raise ValueError(f"scene {scene.name!r}: samples 'analytic' (exact pixel-area coverage) is not "
+                             "supported by the mitsuba adapter (point, msaaN and ssaaK: one ray per sample)")
         for k, light in enumerate(scene.lights):
             if light.shadow is not None and light.shadow.method != "ray":
                 raise ValueError(f"light {k}: shadow method {light.shadow.method!r} is a rasterizer's "
                                  "shadow map; the mitsuba adapter traces shadow rays only (method 'ray')")
         for m in scene.meshes:
             mat = m.material
-            if mat.kind == "blinn_phong" and mat.shading == "gouraud":
-                raise ValueError(f"mesh {m.name!r}: shading 'gouraud' is not supported by the "
-                                 "mitsuba adapter (flat and phong are)")
-            detail = [k for k in ("bump", "normal_map", "solid", "ao") if getattr(mat, k) is not None]
-            if detail:
-                raise ValueError(f"mesh {m.name!r}: {', '.join(detail)} not supported by the mitsuba adapter")
+            if mat.kind == "blinn_phong" and mat.shading == "gouraud" and any(
+                    light.shadow is not None for light in scene.lights):
+                raise ValueError(f"mesh {m.name!r}: shading 'gouraud' with shadowed lights is not supported by "
+                                 "the mitsuba adapter (it lights vertices without visibility)")
+            if mat.solid is not None:
+                raise ValueError(f"mesh {m.name!r}: solid not supported by the mitsuba adapter")
+            for k in ("bump", "normal_map", "ao"):
+                detail = getattr(mat, k)
+                if detail is not None and detail.wrap not in _WRAP_MODES:
+                    raise ValueError(f"texture {detail.name!r}: wrap {detail.wrap!r} has no Mitsuba counterpart "
+                                     f"(bitmap wraps: {', '.join(_WRAP_MODES)})")
             if _reflects(m):
                 if mat.environment.kind != "latlong":
                     raise ValueError(f"environment {mat.environment.name!r}: kind {mat.environment.kind!r} not "
@@ -686,8 +919,13 @@ class MitsubaRenderer(Renderer):
                                  f"(bitmap wraps: {', '.join(_WRAP_MODES)})")
 
     @staticmethod
-    def _sensor(mi: Any, scene: Scene) -> dict[str, Any]:
+    def _sensor(mi: Any, scene: Scene, offset: np.ndarray | None = None) -> dict[str, Any]:
+        """The camera, its rays through ``offset`` (px, y up, from each pixel's bottom-left corner;
+        default the center) instead of the pixel center: a shifted principal point (perspective,
+        in units of the film's width and height, +y of the offset is down the film) or a camera
+        translated along its right and up axes by the offset in world units (orthographic)."""
         cam = scene.camera
+        dx, dy = (0.0, 0.0) if offset is None else (float(offset[0]) - 0.5, float(offset[1]) - 0.5)
         look = mi.ScalarTransform4f.look_at(origin=cam.eye.tolist(), target=cam.target.tolist(),
                                             up=cam.up.tolist())
         film = {"type": "hdrfilm", "width": int(scene.width), "height": int(scene.height),
@@ -698,10 +936,16 @@ class MitsubaRenderer(Renderer):
         if cam.kind == "perspective":
             sensor.update(type="perspective", fov_axis="y", fov=math.degrees(cam.fov_y),
                           to_world=look)
+            if dx or dy:
+                sensor.update(principal_point_offset_x=dx / scene.width,
+                              principal_point_offset_y=-dy / scene.height)
         else:
             # Mitsuba's orthographic sensor sees x in [-1, 1], y in [-1/aspect, 1/aspect].
             s = cam.ortho_height * scene.aspect / 2.0
-            sensor.update(type="orthographic", to_world=look @ mi.ScalarTransform4f.scale([s, s, 1.0]))
+            right, upv, _ = _camera_axes(scene)
+            px = cam.ortho_height / scene.height  # square pixels: the world size of one pixel
+            shift = mi.ScalarTransform4f.translate((px * (dx * right + dy * upv)).tolist())
+            sensor.update(type="orthographic", to_world=shift @ look @ mi.ScalarTransform4f.scale([s, s, 1.0]))
         return sensor
 
     @staticmethod
@@ -734,13 +978,23 @@ class MitsubaRenderer(Renderer):
         faces = mesh.indices
         tex = mat.texture
         props = mi.Properties()
-        if mat.kind == "blinn_phong":
+        gouraud = mat.kind == "blinn_phong" and mat.shading == "gouraud"
+        if mat.kind == "blinn_phong" and not gouraud:
             bsdf: dict[str, Any] = {
                 "type": _BSDF_PLUGIN, "kd": mat.kd.tolist(), "ks": mat.ks.tolist(),
                 "ka": mat.ka.tolist(), "shininess": float(mat.shininess),
                 "specular_gate": bool(mat.specular_gate)}
             if tex is not None:
                 bsdf["kd_texture"] = _bitmap(mi, tex, mat.kd)
+            # the oracle filters detail maps bilinearly on level 0, whatever the texture's filters
+            if mat.ao is not None:
+                bsdf["ao_texture"] = _bitmap(mi, mat.ao, np.ones(3), "linear")
+            if mat.normal_map is not None:
+                bsdf["normal_texture"] = _bitmap(mi, mat.normal_map, np.ones(3), "linear")
+            if mat.bump is not None:
+                hgt, wid = mat.bump.image.shape[:2]
+                bsdf.update(bump_texture=_bitmap(mi, mat.bump, np.ones(3), "linear"),
+                            bump_scale=float(mat.bump_scale), bump_du=1.0 / wid, bump_dv=1.0 / hgt)
             if scene.camera.kind == "orthographic":
                 bsdf["viewer"] = scene.camera.eye.tolist()
             props["bsdf"] = mi.load_dict(bsdf)
@@ -750,19 +1004,31 @@ class MitsubaRenderer(Renderer):
             faces = _facing_camera(scene, pos, faces)
             if emitting:
                 radiance: dict[str, Any] = (
-                    {"type": "mesh_attribute", "name": "vertex_color"} if mat.kind == "vertex_color"
+                    {"type": "mesh_attribute", "name": "vertex_color"} if mat.kind == "vertex_color" or gouraud
                     else _bitmap(mi, tex, mat.color) if tex is not None
                     else {"type": "rgb", "value": mat.color.tolist()})
                 props["emitter"] = mi.load_dict({"type": "area", "radiance": radiance})
-        uvs = mesh.uvs if tex is not None else None
+        uvs = mesh.uvs if mat.needs_uvs else None
         m = mi.Mesh(f"{mesh.name}#{k}", len(pos), len(faces), props=props,
                     has_vertex_normals=normals is not None, has_vertex_texcoords=uvs is not None)
         if mat.kind == "vertex_color":
             m.add_attribute("vertex_color", 3, mesh.colors.astype(np.float32).ravel())
+        if gouraud:  # seed "Gouraud shading": lit at the vertices, the colors interpolated
+            m.add_attribute("vertex_color", 3, gouraud_colors(scene, mat, pos, _world_normals(mesh))
+                            .astype(np.float32).ravel())
+        if mat.normal_map is not None or mat.bump is not None:
+            t, b = face_tangents(pos[faces], mesh.uvs[faces])
+            m.add_attribute("face_t", 3, t.astype(np.float32).ravel())
+            m.add_attribute("face_b", 3, b.astype(np.float32).ravel())
         # read by the unshadowed integrator (every mesh needs them: a missing attribute raises)
         flat = mat.kind == "blinn_phong" and mat.shading == "flat"
         m.add_attribute("face_flat", 1, np.full(len(faces), 1.0 if flat else 0.0, np.float32))
         m.add_attribute("face_centroid", 3, pos[faces].mean(axis=1).astype(np.float32).ravel())
+        # the triangle (p0, p1 - p0, p2 - p0): MSAA's pixel-center evaluation extrapolates on its plane
+        tri = pos[faces]
+        for name, arr in (("face_p0", tri[:, 0]), ("face_e1", tri[:, 1] - tri[:, 0]),
+                          ("face_e2", tri[:, 2] - tri[:, 0])):
+            m.add_attribute(name, 3, arr.astype(np.float32).ravel())
         # environment reflection (face_env = -1: none); normals as the oracle interpolates them
         m.add_attribute("face_env", 1, np.full(len(faces), float(env_id), np.float32))
         m.add_attribute("face_reflectivity", 3, np.tile(mat.reflectivity, len(faces)).astype(np.float32))

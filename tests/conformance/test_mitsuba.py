@@ -166,12 +166,11 @@ def test_capabilities_are_the_documented_names() -> None:
         "coverage", "depth", "perspective", "orthographic", "vertex_color", "unlit",
         "blinn_phong", "phong_shading", "flat_shading", "near_clip", "multiple_lights",
         "texture.nearest", "texture.bilinear", "light.spot", "light.directional", "shadow.ray",
-        "envmap.latlong"}
-    assert r.missing(["coverage", "msaa", "gouraud_shading"]) == ["msaa", "gouraud_shading"]
-    # what a ray tracer does not do, or this adapter cannot do honestly
-    assert r.missing(["shadow_map", "envmap.cube", "envmap.sphere", "bump", "normal_map",
-                      "solid_texture", "ao_map"]) == ["shadow_map", "envmap.cube", "envmap.sphere",
-                                                      "bump", "normal_map", "solid_texture", "ao_map"]
+        "envmap.latlong", "msaa", "ssaa", "gouraud_shading", "ao_map", "normal_map", "bump"}
+    assert r.missing(["coverage", "msaa", "ssaa", "gouraud_shading", "bump", "normal_map", "ao_map"]) == []
+    # what a ray tracer does not do (a rasterizer's fill rule, shadow maps), or this adapter cannot do honestly
+    assert r.missing(["shadow_map", "envmap.cube", "envmap.sphere", "solid_texture", "top_left_rule"]) == [
+        "shadow_map", "envmap.cube", "envmap.sphere", "solid_texture", "top_left_rule"]
     with pytest.raises(ValueError, match="integrator"):
         MitsubaRenderer("path")
 
@@ -441,13 +440,15 @@ def _sphere_n_dot_l(scene: Scene, frame: Frame) -> np.ndarray:
 
 
 def test_unsupported_scene_features_raise(available: MitsubaRenderer) -> None:
+    """Analytic coverage (exact pixel areas) and Gouraud vertices under shadowed lights raise."""
     base = triangle_scene(16)
-    with pytest.raises(ValueError, match="samples"):
-        available.render(Scene("msaa", 16, 16, base.camera, base.meshes, samples="msaa4"))
+    with pytest.raises(ValueError, match="analytic"):
+        available.render(Scene("analytic", 16, 16, base.camera, base.meshes, samples="analytic"))
     p, idx, n = icosphere(1)
     gouraud = Mesh("g", p, idx, material=Material(shading="gouraud"), normals=n)
+    light = PointLight([2.0, 2.0, 2.0], [5.0] * 3, shadow=Shadow(method="ray"))
     with pytest.raises(ValueError, match="gouraud"):
-        available.render(Scene("gouraud", 16, 16, base.camera, (gouraud,)))
+        available.render(Scene("gouraud", 16, 16, base.camera, (gouraud,), lights=(light,)))
 
 
 def test_empty_scene_is_background(available: MitsubaRenderer) -> None:
@@ -867,18 +868,15 @@ def test_exact_shadow_scenes(available: MitsubaRenderer, name: str, integrator: 
     assert s >= 0.999
 
 
-def test_shadow_maps_and_detail_maps_are_not_applicable(available: MitsubaRenderer) -> None:
+def test_shadow_maps_and_solid_textures_are_not_applicable(available: MitsubaRenderer) -> None:
     """A ray tracer has no shadow map (its bias, resolution and PCF artifacts are what those
-    scenes measure); bump, normal, solid and AO maps are not implemented. Those scenes are
-    n/a, and drawing them anyway raises, naming the reason."""
+    scenes measure); solid textures are not implemented. Those scenes are n/a, and drawing
+    them anyway raises, naming the reason."""
     expected = {
         "shadow_directional_map": (["shadow_map"], "shadow map"),
         "shadow_spot_map": (["shadow_map"], "shadow map"),
         "shadow_acne": (["shadow_map"], "shadow map"),
-        "bump_mapping": (["bump"], "bump"),
-        "normal_mapping": (["normal_map"], "normal_map"),
         "solid_texture_marble": (["solid_texture"], "solid"),
-        "ao_map": (["ao_map"], "ao"),
     }
     for name, (missing, why) in expected.items():
         sf = load_scene(name)
@@ -1022,3 +1020,198 @@ def test_scalar_rgb_spot_shadows_in_a_child_process(available: MitsubaRenderer, 
     assert np.array_equal(child["mask"] > 0, g.aovs["mask"] > 0)
     assert n_big <= 3
     assert float(np.sort(err.ravel())[-4]) < 1e-4
+
+
+# ---------------------------------------------------------------- MSAA / SSAA, Gouraud, detail maps
+#: Vulkan 1.3 Table 43, standard locations for 4 samples (origin upper-left, y down).
+VULKAN_4 = [(0.375, 0.125), (0.875, 0.375), (0.125, 0.625), (0.625, 0.875)]
+
+
+def pixel_scene(kind: str, meshes: tuple[Mesh, ...], samples: str = "point", size: int = 8,
+                lights: tuple = (), ambient: float = 0.0) -> Scene:
+    """An 8 x 8 image where pixel (x, y) (y up) covers world [x, x + 1] x [y, y + 1] on z = 0:
+    orthographic, or perspective with a 90 degree field of view from z = size / 2."""
+    h = size / 2.0
+    cam = Camera(eye=[h, h, h], target=[h, h, 0.0], up=[0.0, 1.0, 0.0], kind=kind,
+                 fov_y=math.radians(90.0), ortho_height=float(size), near=0.1, far=100.0)
+    return Scene("px", size, size, cam, meshes, lights=lights, ambient=[ambient] * 3,
+                 background=[0.0] * 3, samples=samples)
+
+
+def quad(x1: float, y1: float, material: Material, x0: float = -2.0, y0: float = -2.0, **kw) -> Mesh:
+    return Mesh("quad", [[x0, y0, 0.0], [x1, y0, 0.0], [x1, y1, 0.0], [x0, y1, 0.0]], [[0, 1, 2], [0, 2, 3]],
+                material=material, **kw)
+
+
+@pytest.mark.parametrize("kind", ["orthographic", "perspective"])
+def test_msaa4_and_ssaa4_coverage_fractions_are_the_sample_patterns(available: MitsubaRenderer, kind: str) -> None:
+    """A white quad covering x < 3.7, y < 2.7 (world = pixels): column 3 / row 2 are cut at 0.7
+    of a pixel. Vulkan's 4 locations (converted to y up) put 3 of 4 samples at x < 0.7, 3 of 4 at
+    y < 0.7 and 2 in the corner; a 4 x 4 ordered grid puts 12 of 16, 12 of 16 and 9 of 16. Both
+    cameras (shifted principal point, translated orthographic camera). Measured: exact."""
+    white = Material(kind="unlit", color=[1.0, 1.0, 1.0])
+    inside = [(x, 1.0 - y) for x, y in VULKAN_4]
+    msaa_x = sum(x < 0.7 for x, _ in inside) / 4
+    msaa_corner = sum(x < 0.7 and y < 0.7 for x, y in inside) / 4
+    for samples, edge, corner in (("msaa4", msaa_x, msaa_corner), ("ssaa4", 12 / 16, 9 / 16)):
+        f = available.render(pixel_scene(kind, (quad(3.7, 2.7, white),), samples))
+        img = f.color[::-1, :, 0]  # img[y, x], y up
+        report(f"{samples} {kind} quad corner", column=float(img[0, 3]), corner=float(img[2, 3]))
+        assert np.allclose(img[:2, :3], 1.0) and np.allclose(img[3:], 0.0) and np.allclose(img[:, 4:], 0.0)
+        assert np.allclose(img[:2, 3], edge, atol=1e-6) and np.allclose(img[2, :3], edge, atol=1e-6)
+        assert abs(float(img[2, 3]) - corner) < 1e-6
+        assert np.allclose(f.aovs["mask"][::-1][2, 3], corner)
+        assert f"mitsuba:samples:{samples}:{4 if samples == 'msaa4' else 16}_renders" in f.passes
+    assert (msaa_x, msaa_corner) == (0.75, 0.5)
+
+
+def test_msaa_shades_each_primitive_once_at_the_pixel_center(available: MitsubaRenderer) -> None:
+    """MSAA (OpenGL 4.6 14.3.1): a pixel cut by an edge gets coverage x the primitive's color at
+    the pixel center, even where the center is outside it (attributes extrapolated), and the
+    depth there. A vertex-color quad with red = x / 8 cut at y = 2.5: 2 of the 4 Vulkan samples
+    are covered, so row 2 is 0.5 * (x + 1/2) / 8 (per-sample shading would give the samples'
+    mean x offset, 3/8 instead of 1/2). Measured: max error 6e-8."""
+    pos = [[-2.0, -2.0, 0.0], [10.0, -2.0, 0.0], [10.0, 2.5, 0.0], [-2.0, 2.5, 0.0]]
+    colors = [[p[0] / 8.0, 0.0, 0.0] for p in pos]
+    mesh = Mesh("ramp", pos, [[0, 1, 2], [0, 2, 3]], material=Material(kind="vertex_color"), colors=colors)
+    for kind in ("orthographic", "perspective"):
+        f = available.render(pixel_scene(kind, (mesh,), "msaa4"))
+        row = f.color[::-1][2, :, 0]
+        expect = 0.5 * (np.arange(8) + 0.5) / 8.0
+        err = float(np.abs(row - expect).max())
+        report(f"msaa center shading {kind}", max_err=err)
+        assert err < 1e-6
+        assert np.allclose(f.color[::-1][1, :, 0], (np.arange(8) + 0.5) / 8.0, atol=1e-6)
+    # the direct integrator shades per sample: MSAA is not claimed there
+    direct = MitsubaRenderer("direct")
+    assert direct.availability() == (True, "")
+    assert direct.missing(["msaa", "ssaa"]) == ["msaa"]
+    with pytest.raises(ValueError, match="unshadowed integrator"):
+        direct.render(pixel_scene("orthographic", (mesh,), "msaa4"))
+
+
+@pytest.mark.parametrize("name", ["jaggies_msaa4", "jaggies_ssaa4", "zbuffer_interpenetrating_msaa4",
+                                  "sphere_msaa4", "slivers_msaa4"])
+def test_antialiased_scenes_match_the_oracle(available: MitsubaRenderer, name: str) -> None:
+    """The oracle's MSAA/SSAA scenes (another implementation of the same rules). Measured:
+    jaggies msaa4/ssaa4 exact; zbuffer_interpenetrating_msaa4 max 6e-8, depth rel 1e-7 (depth
+    of the nearest sample's primitive at the pixel center; per-sample depth was 2e-3 off);
+    sphere_msaa4 p99 3e-7, 8 px > 1e-4 (max 0.087); slivers_msaa4 2 px off by one sample
+    (0.25). The pixels that differ are the oracle's vertex snapping to 1/256 px (a ray tracer
+    intersects the exact triangle): against the oracle with 16 subpixel bits all of them
+    agree (sphere_msaa4 to 1.8e-6, float32)."""
+    sc = load_scene(name).scene
+    f = available.render(sc)
+    g = oracle_render(sc)
+    g16 = oracle_render(dataclasses.replace(sc, subpixel_bits=16))
+    err = np.abs(f.color - g.color).max(axis=-1)
+    err16 = np.abs(f.color - g16.color).max(axis=-1)
+    report(name, max_abs=float(err.max()), px_over_1e4=int((err > 1e-4).sum()),
+           p99=float(np.percentile(err, 99)), max_abs_vs_16_bits=float(err16.max()))
+    assert float(err16.max()) < 1e-5
+    assert int((err > 1e-4).sum()) <= 10
+    assert float(np.percentile(err, 99)) < 1e-5
+    if name.startswith("zbuffer"):
+        assert depth_rel_err(f, g) < 1e-5
+
+
+def test_gouraud_vertex_colors_are_the_closed_form_blinn_phong() -> None:
+    """:func:`mr.gouraud_colors` at three vertices, against the seed's formula by hand: eye
+    (0, 0, 5), light 4 at (0, 0, 2), so E = 1 at the origin; normal (0, 0, 1): n.l = n.h = 1;
+    normal (1, 0, 1)/sqrt 2: n.l = n.h = 1/sqrt 2; normal (-1, 0, 0): back-lit, 0 (no gate
+    needed: both terms clamp at 0)."""
+    cam = Camera(eye=[0.0, 0.0, 5.0], target=[0.0, 0.0, 0.0], up=[0.0, 1.0, 0.0])
+    mat = Material(kind="blinn_phong", ka=0.1, kd=[0.5, 0.4, 0.3], ks=0.25, shininess=10.0, shading="gouraud")
+    scene = Scene("g", 4, 4, cam, (), lights=(PointLight([0.0, 0.0, 2.0], [4.0] * 3),), ambient=[2.0] * 3)
+    pos = np.zeros((3, 3))
+    n = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [-1.0, 0.0, 0.0]])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    got = mr.gouraud_colors(scene, mat, pos, n)
+    c = 1.0 / math.sqrt(2.0)
+    kd = np.array([0.5, 0.4, 0.3])
+    expect = np.array([0.2 + kd + 0.25, 0.2 + kd * c + 0.25 * c**10, [0.2] * 3])
+    assert np.allclose(got, expect, atol=1e-12)
+
+
+def test_gouraud_interpolates_vertex_colors_with_mitsubas_barycentrics(available: MitsubaRenderer) -> None:
+    """A screen-parallel triangle (orthographic: perspective-correct = affine) with three
+    different vertex normals: each pixel is the barycentric mix of the three closed-form vertex
+    colors (:func:`mr.gouraud_colors`), computed here from the pixel centers. Then the
+    shading_gouraud scene against the oracle. Measured: 6e-8; scene max abs 9.8e-7."""
+    tri = np.array([[0.2, 0.3, 0.0], [7.6, 0.9, 0.0], [2.1, 7.4, 0.0]])
+    n = np.array([[0.3, -0.2, 1.0], [-0.4, 0.1, 1.0], [0.0, 0.5, 0.8]])
+    mat = Material(kind="blinn_phong", ka=0.1, kd=[0.5, 0.4, 0.3], ks=0.4, shininess=20.0, shading="gouraud")
+    mesh = Mesh("tri", tri, [[0, 1, 2]], material=mat, normals=n)
+    scene = pixel_scene("orthographic", (mesh,), lights=(PointLight([6.0, 7.0, 3.0], [30.0] * 3),), ambient=1.0)
+    f = available.render(scene)
+    vcol = mr.gouraud_colors(scene, mat, tri, n / np.linalg.norm(n, axis=1, keepdims=True))
+    ys, xs = np.nonzero(f.aovs["mask"][::-1] > 0)
+    p = np.stack([xs + 0.5, ys + 0.5], axis=1)
+    a, b, c = tri[0, :2], tri[1, :2], tri[2, :2]
+    area = np.cross(b - a, c - a)
+    lam = np.stack([np.cross(c - b, p - b), np.cross(a - c, p - c), np.cross(b - a, p - a)], axis=1) / area
+    expect = lam @ vcol
+    err = float(np.abs(f.color[::-1][ys, xs] - expect).max())
+    sf = load_scene("shading_gouraud")
+    assert available.missing(sf.requires) == []
+    fs, gs = available.render(sf.scene), oracle_render(sf.scene)
+    scene_err = float(np.abs(fs.color - gs.color).max())
+    report("gouraud", covered=len(xs), max_err=err, scene_max_abs=scene_err)
+    assert len(xs) > 15 and np.all(lam > -1e-9)
+    assert err < 1e-5
+    assert coverage_diff(fs, gs) == 0 and scene_err < 1e-5
+
+
+#: The light's direction to the quad, (1, 2, 2) / 3: tilted in x and y, so that T's and B's signs matter.
+L_DETAIL = np.array([1.0, 2.0, 2.0]) / 3.0
+
+
+def _detail_quad(**material) -> Scene:
+    mat = Material(kind="blinn_phong", ka=0.2, kd=[0.6, 0.5, 0.4], ks=0.0, shininess=1.0, **material)
+    mesh = quad(10.0, 10.0, mat, uvs=[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]],
+                normals=[[0.0, 0.0, 1.0]] * 4)
+    return pixel_scene("perspective", (mesh,), lights=(DirectionalLight(-L_DETAIL, [1.0] * 3),), ambient=0.5)
+
+
+def test_detail_maps_in_closed_form(available: MitsubaRenderer) -> None:
+    """On a quad (T = +x = dp/du, B = +y, N = +z) lit by a directional light (E = 1, l = (1, 2,
+    2) / 3; ks = 0): a constant normal-map texel encoding n = (0.48, 0.6, 0.64) gives kd n.l;
+    a height h = k_u i + k_v j (texel i along u, j along v; bilinear, so linear between texel
+    centers) with bump scale c gives the seed's one-texel forward differences c k_u, c k_v and
+    n' = normalize(-c k_u, -c k_v, 1); a constant AO of 0.25 gives 0.25 ka Ia. The image sees
+    uv in [1/6, 5/6] only, away from the clamped edges. Measured: max error 6e-8."""
+    kd, amb = np.array([0.6, 0.5, 0.4]), 0.2 * 0.5
+    n_map = np.array([0.48, 0.6, 0.64])
+    nm = Texture("nm", np.broadcast_to((n_map + 1.0) / 2.0, (4, 4, 3)), min_filter="linear")
+    ku, kv, c, w, h = 0.02, 0.01, 5.0, 32, 16
+    height = ku * np.arange(w)[None, :] + kv * np.arange(h)[::-1, None]  # row 0 is the top (v = 1)
+    ramp = Texture("h", np.repeat(height[..., None], 3, axis=-1), min_filter="linear", wrap="clamp_to_edge")
+    ao = Texture("ao", np.full((4, 4, 3), 0.25), min_filter="linear")
+    bumped = np.array([-c * ku, -c * kv, 1.0])
+    cases = {"normal_map": (dict(normal_map=nm), amb + kd * float(n_map @ L_DETAIL)),
+             "bump": (dict(bump=ramp, bump_scale=c), amb + kd * float(bumped @ L_DETAIL) / np.linalg.norm(bumped)),
+             "ao": (dict(ao=ao), 0.25 * amb + kd * float(L_DETAIL[2]))}
+    for name, (material, expect) in cases.items():
+        f = available.render(_detail_quad(**material))
+        err = float(np.abs(f.color - expect).max())
+        report(f"detail map {name}", max_err=err)
+        assert err < 1e-5, name
+
+
+@pytest.mark.parametrize("name", ["normal_mapping", "bump_mapping", "ao_map"])
+def test_detail_map_scenes_match_the_oracle(available: MitsubaRenderer, name: str) -> None:
+    """The canonical bump, normal and AO map scenes against the oracle (its detail_normal and
+    ambient_with_occlusion; here Mitsuba's bitmap lookups at the hit's uv and the adapter's
+    tangent frame). Measured: max abs 3.2e-6 (bump), 9.3e-6 (normal map), 2.3e-5 (AO, on the
+    displaced grid), coverage exact."""
+    sf = load_scene(name)
+    assert available.missing(sf.requires) == []
+    f, g = available.render(sf.scene), oracle_render(sf.scene)
+    err = float(np.abs(f.color - g.color).max())
+    plain = dataclasses.replace(sf.scene, meshes=tuple(dataclasses.replace(m, material=dataclasses.replace(
+        m.material, bump=None, normal_map=None, ao=None)) for m in sf.scene.meshes))
+    effect = float(np.abs(oracle_render(plain).color - g.color).max())
+    report(name, max_abs=err, effect=effect, ssim=ssim(f.color, g.color))
+    assert effect > 0.05
+    assert coverage_diff(f, g) == 0
+    assert err < 1e-4
