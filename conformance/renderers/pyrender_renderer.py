@@ -62,8 +62,13 @@ this machine; ``shared/notes/renderers.md`` has the first set):
   filter) on units 9-11 (``AUX_UNITS``); normal and bump maps get per-face T, B
   (``oracle.surface.triangle_tangents``, world space) on unshared vertices in the
   tangent and color_0 slots. Cube environment maps are stacked in one 2-D texture and
-  filtered with texelFetch, clamped inside each face (not claimed: face seams, see the
-  capabilities). Ray-traced shadows and solid textures are refused.
+  filtered with texelFetch, clamped inside each face (``envmap.cube``). Table 8.19's
+  face choice runs in float32, near-ties within ``CUBE_TIE`` going to z, then y, then x;
+  on envmap_cube_reflection the oracle's r has 68 exact ties (float64 gap <= 6.3e-16,
+  next 7.6e-4: a rounding coin toss, and GL leaves ties to the implementation), pyrender
+  takes the other face on 15 of them (up to 0.60 off) and agrees to 4.1e-5 (p99.9)
+  everywhere else; the scene's pyrender SSIM bound is the worst case of all 68 flipped.
+  Ray-traced shadows and solid textures are refused.
 - Shadow maps (``shadow_map``, seed "Shadow mapping"; ``oracle.shadow``'s conventions,
   rewritten rather than shipped: the map is GL's own). Step 1, the adapter's shadow pass:
   every mesh's world-space triangles through the light's GL matrix
@@ -1167,15 +1172,17 @@ class PyrenderRenderer(Renderer):
     # incident and oracle.pipeline's maps (test_pyrender). shadow_map: the adapter's depth
     # pass and the shaders' lookup (oracle.shadow's conventions; test_pyrender section 7).
     # ssaa: K-times larger point sampling, box-averaged (section 8). No ray-traced shadows,
-    # no solid textures (render() refuses both). envmap.cube is implemented but not claimed:
-    # on envmap_cube_reflection 15 px at face seams differ by up to 0.60 (float32 face choice).
+    # no solid textures (render() refuses both). envmap.cube: on envmap_cube_reflection only
+    # px where the oracle's own r is a float64 tie between two faces differ (15 of its 68;
+    # test_pyrender::test_cube_envmap_differs_only_on_ties; the scene's pyrender check
+    # counts them).
     capabilities: frozenset[str] = frozenset({
         "coverage", "depth", "perspective", "orthographic", "vertex_color", "unlit",
         "blinn_phong", "phong_shading", "gouraud_shading", "flat_shading", "msaa",
         "near_clip", "multiple_lights", "top_left_rule",
         "texture.nearest", "texture.bilinear", "texture.mipmap",
         "light.spot", "light.directional", "ao_map", "normal_map", "bump",
-        "envmap.latlong", "envmap.sphere", "shadow_map", "ssaa",
+        "envmap.latlong", "envmap.sphere", "envmap.cube", "shadow_map", "ssaa",
     })
 
     def __init__(self) -> None:

@@ -694,7 +694,7 @@ def test_capabilities_are_the_tested_ones(pyr, avail):
         "near_clip", "multiple_lights", "top_left_rule",
         "texture.nearest", "texture.bilinear", "texture.mipmap",
         "light.spot", "light.directional", "ao_map", "normal_map", "bump",
-        "envmap.latlong", "envmap.sphere", "shadow_map", "ssaa"})
+        "envmap.latlong", "envmap.sphere", "envmap.cube", "shadow_map", "ssaa"})
     require(*avail)
     aniso = prr._gl_texture_limits()["anisotropic"]
     assert pyr.capabilities == PyrenderRenderer.capabilities | ({"texture.anisotropic"} if aniso else set())
@@ -822,23 +822,39 @@ def test_map_scenes(pyr, avail, name, limit):
     assert ssim(f.color, o.color) > 0.9999
 
 
-def test_cube_envmap_agrees_but_at_face_seams(pyr, avail):
-    """envmap.cube is implemented (faces stacked in one 2-D texture, texelFetch bilinear
-    clamped inside each face) but not claimed: on envmap_cube_reflection all but 15 px
-    agree to 4.1e-5 (99.9th percentile); those 15 lie on the sphere's diagonals where the
-    oracle's float64 r has |rx| = |ry| (or near it) and float32 picks the other face, up
-    to 0.60 off (ssim 0.9971 < the scene's 0.999)."""
+def test_cube_envmap_differs_only_on_ties(pyr, avail):
+    """envmap.cube (faces stacked in one 2-D texture, texelFetch bilinear clamped inside
+    each face, GL Table 8.19 with near-ties within CUBE_TIE to z, then y, then x). On
+    envmap_cube_reflection every pixel off by more than 1e-3 is a tie of the oracle's own
+    r: the float64 gap between its two largest |components| below 1e-12 (measured: 68 such
+    px, gaps <= 6.3e-16, the next smallest 7.6e-4), where its face is decided by float64
+    rounding; pyrender differs on 15 of them (up to 0.60) and agrees to 4.1e-5 (p99.9)
+    elsewhere. The tie pixels are recomputed here from the oracle's AOVs (position from
+    face_id and bary, the interpolated normal), not from either image."""
     require(*avail)
     from conformance.scene import load_scene
+    from oracle import envmap
+    from oracle.vector import normalize
 
     sc = load_scene("envmap_cube_reflection").scene
     f, o = pyr.render(sc), oracle_render(sc)
+    mesh = sc.meshes[0]
+    world = (np.c_[mesh.positions, np.ones(len(mesh.positions))] @ mesh.model.T)[:, :3]
+    cov = o.aovs["face_id"] >= 0
+    fid, bary = o.aovs["face_id"][cov], o.aovs["bary"][cov]
+    pos = np.einsum("ni,nik->nk", bary, world[mesh.indices[fid]])
+    r = envmap.reflect(-normalize(sc.camera.eye - pos), o.aovs["normal"][cov])
+    a = np.sort(np.abs(r), axis=-1)
+    tie = np.zeros(cov.shape, dtype=bool)
+    tie[cov] = (a[:, 2] - a[:, 1]) <= 1e-12 * a[:, 2]
     e = color_err(f, o)
-    print(f"\ncube: {np.count_nonzero(e > 1e-3)} px > 1e-3, p99.9 {np.quantile(e, 0.999):.3g}")
+    print(f"\ncube: {tie.sum()} tie px, {np.count_nonzero(e > 1e-3)} px > 1e-3 "
+          f"({np.count_nonzero((e > 1e-3) & tie)} of them ties), p99.9 off ties {np.quantile(e[~tie], 0.999):.3g}")
     assert mask_diff(f, o) == 0
-    assert np.count_nonzero(e > 1e-3) <= 30
-    assert np.quantile(e, 0.999) < 2e-4
-    assert pyr.missing(sc.requires) == ["envmap.cube"]
+    assert 0 < tie.sum() <= 100
+    assert not np.any((e > 1e-3) & ~tie)
+    assert np.quantile(e[~tie], 0.999) < 2e-4
+    assert pyr.missing(sc.requires) == []
 
 
 # ---------------------------------------------------------------- 7. shadow maps
