@@ -237,10 +237,10 @@ def judge(sf: SceneFile, renderer: str, frame: Frame, ref: Frame) -> tuple[str, 
         "min_color": {"min": 0.0, "max": None, "source": "linear RGB radiance is non-negative"}}
     failures = [] if m["min_color"] >= 0 else [
         f"color has {int(np.count_nonzero(frame.color < 0))} negative values (min {m['min_color']:.3g})"]
-    for c in sf.checks:
-        if not c.applies_to(renderer):
-            continue
-        thresholds[c.metric] = {"min": c.min, "max": c.max, "source": c.source}
+    who = sf.judged_as(renderer)
+    for c in sf.checks_for(renderer):
+        source = c.source if who == renderer else f"{c.source} [{who}'s check: {renderer} is named by no check]"
+        thresholds[c.metric] = {"min": c.min, "max": c.max, "source": source}
         v = m.get(c.metric)
         if v is None:
             failures.append(f"{c.metric}: not measurable (the renderer returned no such data)")

@@ -168,7 +168,8 @@ _CHECK = {
     "min": F("float", None),
     "max": F("float", None),
     "source": F("str", required=True, doc="where the threshold comes from"),
-    "renderers": F("list[str]", ["*"], doc="renderer names, or * for all"),
+    "renderers": F("list[str]", ["*"], doc="renderer names, or * for all; a renderer that no check of the scene "
+                   "names (a candidate) is held to pyrender's checks, or the oracle's where none names pyrender"),
 }
 
 SCHEMA: dict[str, F] = {
@@ -348,6 +349,26 @@ class SceneFile:
     @property
     def requires(self) -> tuple[str, ...]:
         return self.scene.requires
+
+    #: Whose checks a renderer that no check names is held to, in order of preference:
+    #: the suite's GL rasterizer first (a candidate is judged as a rasterizer; its bars
+    #: are float32-GPU tolerances and the GL spec's texture-LOD band), else the oracle.
+    STAND_INS = ("pyrender", "oracle")
+
+    def judged_as(self, renderer: str) -> str:
+        """The name whose checks ``renderer`` is held to: itself when a check names it, else
+        the first of :attr:`STAND_INS` that a check names (else itself: ``*`` checks only).
+        Without this a candidate would meet only the ``*`` checks, and on a scene whose
+        checks all name renderers it would pass whatever it drew."""
+        named = {r for c in self.checks for r in c.renderers} - {"*"}
+        if renderer in named:
+            return renderer
+        return next((r for r in self.STAND_INS if r in named), renderer)
+
+    def checks_for(self, renderer: str) -> list[Check]:
+        """The checks that judge ``renderer`` (see :meth:`judged_as`)."""
+        who = self.judged_as(renderer)
+        return [c for c in self.checks if c.applies_to(who)]
 
 
 def _op_matrix(op: dict[str, Any], v: _Validator, path: str) -> np.ndarray:

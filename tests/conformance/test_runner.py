@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from conformance import cli, runner
@@ -92,3 +93,23 @@ def test_list_json(capsys):
     assert {s["name"] for s in data["scenes"]} >= set(SCENES)
     oracle = next(r for r in data["renderers"] if r["name"] == "oracle")
     assert oracle["available"] and "coverage" in oracle["capabilities"]
+
+
+def test_a_renderer_no_check_names_is_held_to_pyrenders_checks():
+    """sphere_blinn_phong's checks all name renderers (oracle, pyrender, mitsuba): a candidate
+    must still be judged, by pyrender's bars, not by the ``*`` checks alone (min_color)."""
+    import dataclasses
+
+    from conformance import golden
+    from conformance.scene import load_scene
+
+    sf = load_scene("sphere_blinn_phong")
+    assert not any("*" in c.renderers for c in sf.checks)  # the case this guards
+    ref, _ = golden.load_golden(sf)
+    dim = dataclasses.replace(ref, color=(ref.color * 0.5).astype(np.float32))  # right coverage, wrong shading
+    verdict, m, th, msg = runner.judge(sf, "my_candidate", dim, ref)
+    assert verdict == "fail" and "ssim" in msg and m["ssim"] < 0.999
+    assert "pyrender's check" in th["ssim"]["source"]
+    assert [c.metric for c in sf.checks_for("my_candidate")] == [c.metric for c in sf.checks_for("pyrender")]
+    assert runner.judge(sf, "my_candidate", ref, ref)[0] == "pass"
+    assert sf.judged_as("mitsuba") == "mitsuba" and sf.judged_as("oracle") == "oracle"
