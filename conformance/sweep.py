@@ -58,6 +58,7 @@ import json
 import math
 import os
 import platform
+import re
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -108,7 +109,19 @@ QUICK = {
     "texture": ("nearest", "linear_mipmap_linear", "anisotropic16"),
     "shadow_sizes": (256, 1024),
     "shadow_biases": (None,),
+    "trace_steps": (16, 128),
+    "trace_eps": (1e-3,),
+    "mc_res": (16, 64),
 }
+
+#: The SDF/implicit scenes of the sphere-tracing and marching-cubes ladders (the heart is
+#: left out: its field is no distance bound near its cusps, so neither the tracer nor the
+#: certified reference has a Lipschitz bound for it).
+IMPLICIT_SCENES = ("implicit_sphere", "implicit_torus", "sdf_smooth_blend", "csg_union", "csg_intersection",
+                   "csg_difference")
+#: The hard cases of the raster precision ladder (family "fp_<scene>").
+PRECISION_SCENES = ("slivers_point", "far_from_origin", "fan_shared_edges", "z_fighting_near_far",
+                    "sphere_blinn_phong")
 
 #: family -> (ladder, scene-name prefixes, the scene the ladder starts from)
 FAMILIES: dict[str, tuple[str, tuple[str, ...], str]] = {
@@ -122,7 +135,12 @@ FAMILIES: dict[str, tuple[str, tuple[str, ...], str]] = {
     "shadow_spot": ("shadow", ("shadow_spot_",), "shadow_spot_map"),
     "sphere_blinn_phong": ("precision", ("sphere_blinn_phong",), "sphere_blinn_phong"),
 }
-LADDERS = ("coverage", "texture", "shadow", "precision")
+# a scene may start several families: the implicit scenes one per implicit ladder, the hard
+# cases one on the raster precision ladder (beside their own)
+FAMILIES.update({f"trace_{n}": ("sphere_tracing", (n,), n) for n in IMPLICIT_SCENES})
+FAMILIES.update({f"mc_{n}": ("marching_cubes", (n,), n) for n in IMPLICIT_SCENES})
+FAMILIES.update({f"fp_{n}": ("precision", (n,), n) for n in PRECISION_SCENES})
+LADDERS = ("coverage", "texture", "shadow", "precision", "sphere_tracing", "marching_cubes")
 
 
 class SweepError(ValueError):
@@ -275,10 +293,11 @@ _TEXTURE_NEEDS = {"nearest": "texture.nearest", "linear": "texture.bilinear", "a
 
 
 def ladder_jobs(family: str, sf: SceneFile, renderer: str, quick: bool = False,
-                settings: Sequence[str] | None = None) -> list[Job]:
+                settings: Sequence[str] | None = None, meshed: Sequence[tuple] | None = None) -> list[Job]:
     """The jobs of one family's ladder for one renderer. ``settings`` limits the ladder
     (coverage: sample names; texture: labels of :data:`TEXTURE_SETTINGS`; shadow:
-    ``sizeN`` / ``ray``)."""
+    ``sizeN`` / ``ray``); ``meshed`` is the marching-cubes ladder's
+    :func:`meshed_variants` (built once for every renderer)."""
     ladder = FAMILIES[family][0]
     base = sf.scene
     jobs: list[Job] = []
@@ -310,6 +329,10 @@ def ladder_jobs(family: str, sf: SceneFile, renderer: str, quick: bool = False,
         if keep("ray"):
             jobs.append(Job(ladder, family, sf.name, f"{renderer} exact", "ray", with_shadow(base, method="ray"),
                             "shadow.ray"))
+    elif ladder == "marching_cubes":
+        for setting, scene, _, _ in (meshed if meshed is not None else meshed_variants(sf, MIN_REPEATS, quick)):
+            if keep(setting):
+                jobs.append(Job(ladder, family, sf.name, renderer, setting, scene))
     return jobs
 
 
@@ -398,6 +421,12 @@ class Scorer:
             self.metric = "ae_db"
             self.floor = metrics.aliasing_floor(ref, ref_mtf=self.mtf).ae_db
             self.info["floor_source"] = "aliasing_floor: the reference against itself shifted by (1/4, 1/4) px"
+        elif self.ladder == "marching_cubes":
+            self.implicit = ImplicitReference(sf)
+            self.metric = "misclassified_px"
+            self.floor = float(self.implicit.uncertain)
+            self.depth_floor = self.implicit.depth_floor
+            self.info.update(self.implicit.info)
         elif self.ladder == "shadow":
             self.exact = render(with_shadow(base, method="ray")).color
             self.unshadowed = render(with_shadow(base, shadow=None)).color
@@ -411,6 +440,15 @@ class Scorer:
 
     def _shadowed(self, color: NDArray) -> NDArray[np.bool_]:
         return metrics.luminance(self.unshadowed) - metrics.luminance(color) > SHADOW_TOL
+
+    def score_frame(self, frame: Any) -> tuple[float, dict[str, float]]:
+        """The error of a Frame: :meth:`score` of its color, or for the marching-cubes
+        ladder its depth (inf = background) against the implicit reference."""
+        if self.ladder == "marching_cubes":
+            if frame.depth is None:
+                raise ValueError("the renderer returned no depth")
+            return self.implicit.score_depth(frame.depth)
+        return self.score(np.asarray(frame.color, dtype=np.float64))
 
     def score(self, color: NDArray) -> tuple[float, dict[str, float]]:
         if self.ladder == "shadow":
@@ -515,6 +553,383 @@ def precision_points(sf: SceneFile, repeats: int = MIN_REPEATS, size: int = 512)
     return pts, info
 
 
+# =========================================================================== implicit surfaces
+TRACE_STEPS = (8, 16, 32, 64, 128, 256, 512)
+TRACE_EPS = (1e-2, 1e-3, 1e-4, 1e-6)
+MC_RESOLUTIONS = (8, 16, 32, 64, 128, 256)
+#: Sample spacing (scene units) of the reference's ray march and its refinement factor.
+REFERENCE_DT = 0.01
+REFERENCE_SUB = 32
+
+_SDF_NAMES = ("sphere", "box", "round_box", "torus", "plane", "capsule", "union", "intersection", "difference",
+              "smooth_union", "smooth_intersection", "smooth_difference")
+
+
+@dc.dataclass
+class ImplicitSurface:
+    """The field of a scene's implicit mesh: ``f`` (inside f < 0), its expression and
+    bounds, and ``lipschitz``, a bound of ``|grad f|`` on the region the camera's rays cross
+    before they reach the surface (see :func:`lipschitz_bound`)."""
+
+    f: Callable[[NDArray], NDArray]
+    expr: str
+    bounds: NDArray[np.float64]
+    resolution: int
+    lipschitz: float
+
+
+def lipschitz_bound(expr: str, bounds: NDArray, eye: NDArray) -> float | None:
+    """A Lipschitz bound of the field ``expr`` over the ball around its center that holds
+    the bounds and the eye, or None if this module knows none.
+
+    Exact SDFs and their CSG (min / max / negation) and Quilez's polynomial smooth
+    minimum (a convex combination of the gradients) have Lipschitz constant 1 (Hart 1996,
+    section 3). ``algebraic_sphere(c, r) = |p - c|^2 - r^2`` has ``|grad f| = 2 |p - c|``
+    and ``algebraic_torus(c, R, r)`` has ``|grad f| = 2 dist(p, tube circle) <= 2 (|p - c| +
+    R)``: bounded on a ball of radius ``rho = max(|eye - c|, |corner - c|)``, the region a
+    ray from the eye crosses until it reaches the surface or its closest approach.
+    """
+    names = set(re.findall(r"([A-Za-z_]\w*)\s*\(", expr))
+    if names and names <= set(_SDF_NAMES):
+        return 1.0
+    m = re.fullmatch(r"\s*(algebraic_sphere|algebraic_torus)\s*\(\s*\[([^\]]*)\]\s*,([^)]*)\)\s*", expr)
+    if not m:
+        return None
+    c = np.array([float(x) for x in m.group(2).split(",")])
+    args = [float(x) for x in m.group(3).split(",")]
+    corners = np.array([[bounds[i][0], bounds[j][1], bounds[k][2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    rho = max(float(np.linalg.norm(eye - c)), float(np.max(np.linalg.norm(corners - c, axis=1))))
+    return 2.0 * rho if m.group(1) == "algebraic_sphere" else 2.0 * (rho + args[0])
+
+
+def implicit_surface(sf: SceneFile) -> ImplicitSurface:
+    """The implicit mesh of a scene (its first mesh with ``primitive = "implicit"``)."""
+    from conformance.implicit_expr import parse
+
+    raw = next((m for m in sf.raw.get("meshes", []) if m.get("primitive") == "implicit"), None)
+    if raw is None or len(sf.scene.meshes) != 1:
+        raise SweepError(f"{sf.name}: the implicit ladders need a scene of one implicit mesh")
+    if not np.allclose(sf.scene.meshes[0].model, np.eye(4)):
+        raise SweepError(f"{sf.name}: the implicit ladders need an untransformed implicit mesh")
+    bounds = np.array(raw["bounds"], dtype=np.float64)
+    lam = lipschitz_bound(raw["implicit"], bounds, sf.scene.camera.eye)
+    if lam is None:
+        raise SweepError(f"{sf.name}: no Lipschitz bound known for {raw['implicit']!r}")
+    return ImplicitSurface(parse(raw["implicit"]), raw["implicit"], bounds, int(raw["resolution"]), lam)
+
+
+def pixel_rays(scene: Scene) -> tuple[NDArray, NDArray, NDArray]:
+    """Eye rays through the pixel centers: ``(eye (3,), unit directions (H W, 3), cos)`` in
+    image-row order (row 0 at the top), ``cos`` = direction . gaze, so that eye depth (the
+    Frame's depth, distance along -z) is ``t cos`` for a hit at distance ``t``. Unprojects
+    the NDC pixel centers ``((x + 1/2) / W 2 - 1, (y + 1/2) / H 2 - 1)`` (seed "Screen",
+    y up) on the far plane with ``(P V)^-1`` (:mod:`oracle.camera`)."""
+    c = scene.camera
+    inv = np.linalg.inv(c.projection(scene.aspect) @ c.view())
+    xs = (np.arange(scene.width) + 0.5) / scene.width * 2 - 1
+    ys = (np.arange(scene.height) + 0.5) / scene.height * 2 - 1
+    gx, gy = np.meshgrid(xs, ys[::-1])
+    ndc = np.stack([gx.ravel(), gy.ravel(), -np.ones(gx.size), np.ones(gx.size)], axis=1)  # NDC z -1: far
+    p = ndc @ inv.T
+    d = p[:, :3] / p[:, 3:] - c.eye
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    gaze = (c.target - c.eye) / np.linalg.norm(c.target - c.eye)
+    return np.asarray(c.eye, dtype=np.float64), d, d @ gaze
+
+
+def implicit_reference(f: Callable[[NDArray], NDArray], origin: NDArray, dirs: NDArray, bounds: NDArray,
+                       lipschitz: float, dt: float = REFERENCE_DT, sub: int = REFERENCE_SUB,
+                       iters: int = 60, chunk: int = 2048) -> tuple[NDArray, int]:
+    """First hit ``t`` of each ray (inf for a miss) with ``f = 0`` inside ``bounds``, by a
+    certified march independent of sphere tracing; returns ``(t, uncertain rays)``.
+
+    The ray's segment inside the box (slab test) is sampled every ``dt``. With
+    ``|grad f| <= L`` the field on an interval ``[a, a + dt]`` is at least ``(f(a) +
+    f(a + dt) - L dt) / 2``, so only intervals with ``f(a) + f(a + dt) <= L dt`` (or a sign
+    change) can hold a root. Each such interval, first to last, is resampled ``sub`` times
+    finer; the first sample with ``f <= 0`` brackets the hit, refined by ``iters``
+    bisections (to float64 rounding). A ray whose fine samples still allow a root without
+    showing one (a dip below the surface of less than ``L dt / (2 sub)`` in f) is counted as
+    uncertain: the reference cannot classify it, and that count is the misclassification
+    floor.
+    """
+    o = np.asarray(origin, dtype=np.float64).reshape(1, 3)
+    d = np.asarray(dirs, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / d
+        ta, tb = (bounds[0] - o) * inv, (bounds[1] - o) * inv
+    t0 = np.maximum(np.nanmax(np.minimum(ta, tb), axis=1), 0.0)
+    t1 = np.nanmin(np.maximum(ta, tb), axis=1)
+    t_hit = np.full(len(d), np.inf)
+    uncertain = 0
+    live = np.nonzero(t1 > t0)[0]
+    for s in range(0, len(live), chunk):
+        rows = live[s:s + chunk]
+        n_s = int(np.ceil((t1[rows] - t0[rows]).max() / dt)) + 2
+        ts = t0[rows, None] + dt * np.arange(n_s)[None, :]
+        vals = np.asarray(f(o[:, None, :] + ts[..., None] * d[rows, None, :]), dtype=np.float64)
+        ok = ts[:, :-1] <= t1[rows, None]
+        pend = ok & ((vals[:, 1:] <= 0) | (vals[:, :-1] <= 0) | (vals[:, :-1] + vals[:, 1:] <= lipschitz * dt))
+        doubt = np.zeros(len(rows), bool)
+        act = np.nonzero(pend.any(axis=1))[0]
+        fine_dt = dt / sub
+        while act.size:
+            k = np.argmax(pend[act], axis=1)
+            a = ts[act, k]
+            ft = a[:, None] + fine_dt * np.arange(sub + 1)[None, :]
+            fv = np.asarray(f(o[:, None, :] + ft[..., None] * d[rows[act], None, :]), dtype=np.float64)
+            neg = fv <= 0
+            found = neg.any(axis=1)
+            j = np.argmax(neg, axis=1)
+            fr = np.nonzero(found)[0]
+            at0 = fr[j[fr] == 0]
+            t_hit[rows[act[at0]]] = ft[at0, 0]
+            br = fr[j[fr] > 0]
+            lo, hi = ft[br, j[br] - 1], ft[br, j[br]]
+            dd = d[rows[act[br]]]
+            for _ in range(iters):  # bisection on every bracket at once
+                mid = 0.5 * (lo + hi)
+                inside = np.asarray(f(o + mid[:, None] * dd), dtype=np.float64) <= 0
+                hi, lo = np.where(inside, mid, hi), np.where(inside, lo, mid)
+            t_hit[rows[act[br]]] = hi
+            miss = ~found
+            doubt[act[miss]] |= np.any(fv[miss, :-1] + fv[miss, 1:] <= lipschitz * fine_dt, axis=1)
+            pend[act, k] = False
+            act = act[miss]
+            act = act[pend[act].any(axis=1)]
+        uncertain += int(np.count_nonzero(doubt & ~np.isfinite(t_hit[rows])))
+    return t_hit, uncertain
+
+
+class ImplicitReference:
+    """Hit mask and eye depth of a scene's implicit surface at the pixel centers, from
+    :func:`implicit_reference` (which does not use the mesh or the tracer), and how
+    frames and traces score against it: misclassified pixels (hit where the reference
+    misses or the reverse) and the mean absolute eye-depth error over pixels both hit."""
+
+    def __init__(self, sf: SceneFile) -> None:
+        t0 = time.perf_counter()
+        self.surface = implicit_surface(sf)
+        self.eye, self.dirs, self.cos = pixel_rays(sf.scene)
+        t, self.uncertain = implicit_reference(self.surface.f, self.eye, self.dirs, self.surface.bounds,
+                                               self.surface.lipschitz)
+        self.hit = np.isfinite(t)
+        self.depth = np.where(self.hit, t * self.cos, np.inf)
+        self.shape = (sf.scene.height, sf.scene.width)
+        # the bisection's last bracket (float64 rounding of t ~ 3) times the largest cos
+        self.depth_floor = float(np.spacing(np.max(np.where(self.hit, t, 0.0)))) * 2
+        self.info = {"reference": (f"certified ray march of the field inside its bounds: samples every "
+                                   f"{REFERENCE_DT:g}, candidate intervals (Lipschitz bound "
+                                   f"{self.surface.lipschitz:.3g}) resampled {REFERENCE_SUB}x finer, "
+                                   "hits bisected to float64 rounding; no mesh, no sphere tracing"),
+                     "lipschitz": self.surface.lipschitz, "implicit": self.surface.expr,
+                     "uncertain_px": self.uncertain, "hit_px": int(self.hit.sum()),
+                     "floor_source": "misclassified: rays the reference cannot certify; depth: float64 "
+                                     "rounding of the bisected hit",
+                     "reference_time_s": time.perf_counter() - t0}
+
+    def score_depth(self, depth: NDArray) -> tuple[float, dict[str, float]]:
+        """(misclassified px, extra) of an eye-depth image or vector (inf = miss)."""
+        z = np.asarray(depth, dtype=np.float64).ravel()
+        hit = np.isfinite(z)
+        both = hit & self.hit
+        err = np.abs(z[both] - self.depth[both])
+        extra = {"both_hit_px": int(np.count_nonzero(both)), "false_hit_px": int(np.count_nonzero(hit & ~self.hit)),
+                 "missed_px": int(np.count_nonzero(~hit & self.hit)),
+                 "depth_mean_abs": float(err.mean()) if err.size else 0.0,
+                 "depth_max_abs": float(err.max()) if err.size else 0.0,
+                 "depth_p99_abs": float(np.percentile(err, 99)) if err.size else 0.0}
+        return float(np.count_nonzero(hit != self.hit)), extra
+
+
+def _depth_twin(p: dict, floor: float) -> dict:
+    """The depth-error point of a misclassification point: same run, own plot."""
+    q = {**p, "family": p["family"] + "_depth", "metric": "depth_mean_abs", "floor": floor}
+    if p.get("status") == "ok" and p.get("extra"):
+        if p["extra"]["both_hit_px"] == 0:  # no pixel to measure depth on: no depth error, not 0
+            q.update(status="no_hits", message="no pixel hit by both the reference and this point", error=None)
+        else:
+            q["error"] = p["extra"]["depth_mean_abs"]
+    return q
+
+
+def _timed(fn: Callable[[], Any], repeats: int) -> tuple[Any, list[float]]:
+    res = fn()  # warm-up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        res = fn()
+        times.append(time.perf_counter() - t0)
+    return res, times
+
+
+def sphere_tracing_points(fam: str, sf: SceneFile, repeats: int = MIN_REPEATS, quick: bool = False,
+                          settings: Sequence[str] | None = None,
+                          eps_values: Sequence[float] | None = None) -> tuple[list[dict], dict]:
+    """The (max_steps, eps) ladder of :func:`oracle.implicit.sphere_trace` over the camera's
+    pixel-center rays, timed in this process (the trace only: rays built before) and scored
+    against :class:`ImplicitReference`. Fields with a Lipschitz bound above 1 (the algebraic
+    sphere and torus) are traced twice: with lambda = 1, which oversteps (hard case 16), and
+    with their bound. ``settings`` limits the step budgets (``stepsN``), ``eps_values`` the
+    epsilons."""
+    from oracle.implicit import sphere_trace
+
+    ref = ImplicitReference(sf)
+    lam = ref.surface.lipschitz
+    lams = (1.0,) if lam == 1.0 else (1.0, lam)
+    steps = QUICK["trace_steps"] if quick else TRACE_STEPS
+    epss = tuple(eps_values) if eps_values is not None else (QUICK["trace_eps"] if quick else TRACE_EPS)
+    t_max = float(sf.scene.camera.far)
+    pts = []
+    for lm in lams:
+        for eps in epss:
+            series = f"eps {eps:g}" if len(lams) == 1 else (f"lambda {lm:.3g} ({'bound' if lm == lam else 'oversteps'})"
+                                                            f", eps {eps:g}")
+            for n in steps:
+                setting = f"steps{n}"
+                if settings is not None and setting not in settings:
+                    continue
+                (t, hit, nst), times = _timed(lambda lm=lm, eps=eps, n=n: sphere_trace(
+                    ref.surface.f, ref.eye, ref.dirs, lipschitz=lm, max_steps=n, eps=eps, t_max=t_max), repeats)
+                err, extra = ref.score_depth(np.where(hit, t * ref.cos, np.inf))
+                extra.update(mean_steps=float(nst.mean()), rays=int(len(nst)))
+                pts.append({"ladder": "sphere_tracing", "family": fam, "scene": sf.name, "renderer": "oracle",
+                            "series": series, "setting": setting, "status": "ok", **_stats(times), "error": err,
+                            "metric": "misclassified_px", "floor": float(ref.uncertain), "extra": extra,
+                            "params": {"max_steps": n, "eps": eps, "lipschitz": lm}})
+    pts += [_depth_twin(p, ref.depth_floor) for p in list(pts)]
+    info = {**ref.info, "timing": "sphere_trace(f, eye, pixel-center directions) only, in the sweep process",
+            "image": f"{sf.scene.width}x{sf.scene.height}", "t_max": t_max}
+    return pts, info
+
+
+def meshed_variants(sf: SceneFile, repeats: int = MIN_REPEATS, quick: bool = False,
+                    settings: Sequence[str] | None = None) -> list[tuple[str, Scene, list[float], int]]:
+    """``(setting, scene, meshing times, triangles)`` for each marching-cubes resolution:
+    the scene's implicit mesh rebuilt by :func:`oracle.implicit.marching_cubes` at that
+    resolution (the scene loader's own call), meshing timed here (one warm-up, ``repeats``
+    runs; field sampling on the grid included)."""
+    from oracle.implicit import marching_cubes
+
+    surf = implicit_surface(sf)
+    out = []
+    for res in (QUICK["mc_res"] if quick else MC_RESOLUTIONS):
+        setting = f"res{res}"
+        if settings is not None and setting not in settings:
+            continue
+        (pos, idx, nrm), times = _timed(lambda res=res: marching_cubes(surf.f, surf.bounds, res), repeats)
+        mesh = dc.replace(sf.scene.meshes[0], positions=pos, indices=idx, normals=nrm)
+        out.append((setting, dc.replace(sf.scene, meshes=(mesh,)), times, int(len(idx))))
+    return out
+
+
+# =========================================================================== raster precision
+#: (series, setting, dtype or None for the oracle's fixed point, top-left rule)
+RASTER_VARIANTS = (("fixed point (oracle)", "snapped, integer edges", None, True),
+                   ("float64", "top-left", np.float64, True), ("float64", "e >= 0", np.float64, False),
+                   ("float32", "top-left", np.float32, True), ("float32", "e >= 0", np.float32, False))
+
+
+def _screen(scene: Scene, dtype: Any) -> tuple[NDArray, NDArray]:
+    """(T, 3, 2) window xy and (T, 3) window depth of every triangle, every operation in
+    ``dtype``: world = M p, clip = (P V) world (separate matrices, as a vertex shader with a
+    model and a view-projection uniform), the divide, the viewport (seed "Screen") and
+    ``d = (1 - z_ndc) / 2`` (:func:`oracle.camera.window_depth`)."""
+    vp = cam.viewport(scene.width, scene.height).astype(dtype)
+    pv = (scene.camera.projection(scene.aspect) @ scene.camera.view()).astype(dtype)
+    xy, zw = [], []
+    for m in scene.meshes:
+        mm = m.model.astype(dtype)
+        world = m.positions.astype(dtype) @ mm[:3, :3].T + mm[:3, 3]
+        clip = world @ pv[:, :3].T + pv[:, 3]
+        if np.any(clip[:, 3] <= 0):
+            raise SweepError(f"{scene.name}: a vertex is behind the eye (this ladder does not clip)")
+        ndc = clip[:, :3] / clip[:, 3:]
+        scr = ndc[:, :2] * np.diag(vp)[:2] + vp[:2, 3]
+        one, two = np.asarray(1, dtype), np.asarray(2, dtype)
+        xy.append(scr[m.indices])
+        zw.append(((one - ndc[:, 2]) / two)[m.indices])
+    return np.concatenate(xy), np.concatenate(zw)
+
+
+def _resolve(tri: NDArray, x: NDArray, y: NDArray, z: NDArray, w: int, h: int) -> tuple[NDArray, NDArray, NDArray]:
+    """Winner (triangle index, -1 = background), coverage count and depth per pixel, image
+    rows top first: the seed's z-buffer (``z < zbuffer``, smallest depth wins; ties to the
+    first triangle, as drawing in order with a strict test)."""
+    pix = (h - 1 - y) * w + x
+    order = np.lexsort((tri, z, pix))
+    first = np.ones(len(order), bool)
+    first[1:] = pix[order][1:] != pix[order][:-1]
+    win = np.full(w * h, -1, np.int64)
+    dep = np.full(w * h, np.inf)
+    sel = order[first]
+    win[pix[sel]] = tri[sel]
+    dep[pix[sel]] = z[sel]
+    count = np.bincount(pix, minlength=w * h)
+    return win.reshape(h, w), count.reshape(h, w), dep.reshape(h, w)
+
+
+def raster_visibility(scene: Scene, dtype: Any = None, top_left: bool = True) -> tuple[NDArray, NDArray, NDArray]:
+    """Point-sampled visibility of a scene up to the z-buffer: ``(winner, count, depth)``.
+
+    ``dtype=None`` is the oracle's raster: float64 transforms, vertices snapped to 8
+    subpixel bits and integer edge functions (:func:`oracle.raster.rasterize_batch`),
+    barycentrics ``e / area2`` in float64. A float dtype does everything in it: transforms
+    (:func:`_screen`), edge functions (:func:`oracle.raster.rasterize_float`), barycentrics
+    and the screen-linear depth interpolation (:func:`oracle.interpolate.interpolate`).
+    """
+    from oracle.interpolate import interpolate
+    from oracle.raster import offsets_to_fixed, rasterize_batch, rasterize_float, sample_offsets, snap
+
+    w, h = scene.width, scene.height
+    if dtype is None:
+        xy, zw = _screen(scene, np.float64)
+        f = rasterize_batch(snap(xy), w, h, offsets_to_fixed(sample_offsets("point")), top_left=top_left)
+        bary = f.e / f.area2[f.tri, None].astype(np.float64)
+        swapped, dt = f.swapped, np.float64
+    else:
+        xy, zw = _screen(scene, dtype)
+        f = rasterize_float(xy, w, h, dtype, top_left=top_left)
+        bary, swapped, dt = f.barycentric, f.swapped, dtype
+    zw = zw.copy()
+    zw[swapped] = zw[swapped][:, [0, 2, 1]]  # the rasterized vertex order
+    z = interpolate(bary, zw[f.tri][..., None], dtype=dt)[:, 0]
+    return _resolve(f.tri, f.x, f.y, z.astype(np.float64), w, h)
+
+
+def raster_precision_points(fam: str, sf: SceneFile, repeats: int = MIN_REPEATS) -> tuple[list[dict], dict]:
+    """float32 vs float64 vs the oracle's fixed point, in raster and depth, on a hard case:
+    each variant of :data:`RASTER_VARIANTS` timed (transform, raster, depth interpolation and
+    z-buffer, in this process) and scored by the pixels whose visible triangle (or
+    background) differs from the fixed-point raster's. ``extra``: uncovered pixels (the
+    fixed point covers them, no triangle does here: a crack inside a mesh, or an outline
+    moved by the 1/256 px snapping the float path does not do), double hits (covered more
+    often than by the fixed point, as on a shared edge under ``e >= 0``) and the largest
+    relative depth error where both pick the same triangle."""
+    scene = sf.scene
+    ref_win, ref_count, ref_dep = raster_visibility(scene)
+    pts = []
+    for series, setting, dtype, tl in RASTER_VARIANTS:
+        (win, count, dep), times = _timed(lambda dtype=dtype, tl=tl: raster_visibility(scene, dtype, tl), repeats)
+        same = (win == ref_win) & (win >= 0)
+        rel = np.abs(dep[same] - ref_dep[same]) / np.abs(ref_dep[same])
+        extra = {"uncovered_px": int(np.count_nonzero((ref_count > 0) & (count == 0))),
+                 "double_hit_px": int(np.count_nonzero(count > ref_count)),
+                 "coverage_diff_px": int(np.count_nonzero((count > 0) != (ref_count > 0))),
+                 "depth_max_rel": float(rel.max()) if rel.size else 0.0,
+                 "triangles": int(sum(len(m.indices) for m in scene.meshes))}
+        pts.append({"ladder": "precision", "family": fam, "scene": sf.name, "renderer": "oracle",
+                    "series": series, "setting": setting, "status": "ok", **_stats(times),
+                    "error": float(np.count_nonzero(win != ref_win)), "metric": "misclassified_px", "floor": 0.0,
+                    "extra": extra})
+    info = {"reference": "the oracle's raster: float64 transforms, 8-bit snapping, integer edge functions, "
+                         "top-left rule, float64 depth",
+            "floor_source": "0 px: the fixed-point raster against itself",
+            "timing": "transform + raster + depth interpolation + z-buffer, in the sweep process",
+            "image": f"{scene.width}x{scene.height}"}
+    return pts, info
+
+
 # =========================================================================== analysis
 def pareto(points: list[dict]) -> list[int]:
     """Indices of the points no other point beats in both time and error (ties kept)."""
@@ -554,9 +969,11 @@ def mark_pareto(points: list[dict]) -> None:
 _BUDGETS = (0.001, 0.003, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0)
 
 
-def _targets(ladder: str, floor: float, errs: list[float]) -> list[tuple[str, float]]:
-    if ladder == "shadow":
-        return [(f"<= {t:g} px", float(t)) for t in (1000, 100, 10, 0) if t <= max(errs)]
+def _targets(ladder: str, floor: float, errs: list[float], metric: str = "") -> list[tuple[str, float]]:
+    if metric == "misclassified_px" or ladder == "shadow":
+        return [(f"<= {t:g} px", float(t)) for t in (1000, 100, 10, 0) if t <= max(errs) and t >= floor]
+    if metric == "depth_mean_abs":
+        return [(f"<= {t:.0e}", t) for t in (1e-2, 1e-3, 1e-4, 1e-6) if t >= floor]
     if ladder == "precision":
         return [(f"<= {t:.0e}", t) for t in (1e-4, 1e-6, 1e-8) if t >= floor] + [("<= floor", floor)]
     lo, hi = min(errs), max(errs)
@@ -581,7 +998,7 @@ def tables(points: list[dict]) -> dict[str, dict]:
                 row[s] = None if best is None else {"error": best["error"], "setting": best["setting"]}
             eq_t[f"{b:g} s"] = row
         eq_q = {}
-        for label, target in _targets(ladder, pts[0]["floor"], [p["error"] for p in pts]):
+        for label, target in _targets(ladder, pts[0]["floor"], [p["error"] for p in pts], pts[0]["metric"]):
             row = {}
             for s in series:
                 ok = [p for p in pts if p["series"] == s and p["error"] <= target]
@@ -703,11 +1120,9 @@ def select_families(patterns: Sequence[str] | None, ladders: Sequence[str] | Non
     names = scene_names()
     chosen: dict[str, SceneFile] = {}
 
-    def family_of(name: str) -> str | None:
-        for fam, (_, prefixes, _) in FAMILIES.items():
-            if any(name == p or name.startswith(p) for p in prefixes):
-                return fam
-        return None
+    def families_of(name: str) -> list[str]:
+        return [fam for fam, (_, prefixes, _) in FAMILIES.items()
+                if any(name == p or name.startswith(p) for p in prefixes)]
 
     if not patterns:
         for fam, (ladder, _, base) in FAMILIES.items():
@@ -717,22 +1132,23 @@ def select_families(patterns: Sequence[str] | None, ladders: Sequence[str] | Non
     for pat in patterns:
         if pat.endswith(".toml"):
             sf = load_scene(pat)
-            fam = family_of(sf.name)
-            if fam is None:
+            fams = families_of(sf.name)
+            if not fams:
                 raise SweepError(f"--scene {pat}: {sf.name!r} is not a sweepable scene; families: "
                                  f"{', '.join(FAMILIES)}")
-            if FAMILIES[fam][0] in ladders:
-                chosen.setdefault(fam, sf)
+            for fam in fams:
+                if FAMILIES[fam][0] in ladders:
+                    chosen.setdefault(fam, sf)
             continue
         hits = [n for n in names if fnmatch.fnmatchcase(n, pat)]
         if not hits:
             raise SweepError(f"--scene {pat!r} matches no scene")
         for n in hits:
-            fam = family_of(n)
-            if fam is None or FAMILIES[fam][0] not in ladders or fam in chosen:
-                continue
-            base = FAMILIES[fam][2]
-            chosen[fam] = load_scene(base if base in hits else n)
+            for fam in families_of(n):
+                if FAMILIES[fam][0] not in ladders or fam in chosen:
+                    continue
+                base = FAMILIES[fam][2]
+                chosen[fam] = load_scene(base if base in hits else n)
     if not chosen:
         raise SweepError(f"--scene {' '.join(patterns)}: no sweepable scene (families: "
                          f"{', '.join(f + '*' for f in FAMILIES)})")
@@ -782,21 +1198,33 @@ def run_sweep(out: Path, patterns: Sequence[str] | None = None, renderers: Seque
                             "renderers": {}, "references": {}}
     points: list[dict] = []
     scorers: dict[str, Scorer] = {}
+    meshed: dict[str, list[tuple]] = {}
     for fam, sf in fams.items():
         ladder = FAMILIES[fam][0]
-        if ladder == "precision":
-            pts, info = precision_points(sf, repeats)
+        if ladder in ("precision", "sphere_tracing"):
+            if log:
+                log(f"{ladder} {fam} ({sf.name}) ...")
+            if ladder == "sphere_tracing":
+                pts, info = sphere_tracing_points(fam, sf, repeats, quick, settings.get(ladder))
+            elif fam == "sphere_blinn_phong":
+                pts, info = precision_points(sf, repeats)
+            else:
+                pts, info = raster_precision_points(fam, sf, repeats)
             points += pts
             meta["references"][fam] = info
             continue
+        if ladder == "marching_cubes":
+            if log:
+                log(f"meshing {fam} ({sf.name}) ...")
+            meshed[fam] = meshed_variants(sf, repeats, quick, settings.get(ladder))
         if log:
             log(f"reference for {fam} ({sf.name}) ...")
         sc = Scorer(fam, sf, coverage_factor, texture_factor, texture_samples)
         scorers[fam] = sc
         meta["references"][fam] = {**sc.info, "floor": sc.floor, "metric": sc.metric}
     for spec in renderers:
-        jobs = [j for fam, sf in fams.items() if FAMILIES[fam][0] != "precision"
-                for j in ladder_jobs(fam, sf, spec, quick, settings.get(FAMILIES[fam][0]))]
+        jobs = [j for fam, sf in fams.items() if FAMILIES[fam][0] not in ("precision", "sphere_tracing")
+                for j in ladder_jobs(fam, sf, spec, quick, settings.get(FAMILIES[fam][0]), meshed.get(fam))]
         if not jobs:
             continue
         rmeta, measured = measure_renderer(spec, jobs, repeats, log=log)
@@ -808,12 +1236,15 @@ def run_sweep(out: Path, patterns: Sequence[str] | None = None, renderers: Seque
             p["metric"], p["floor"] = sc.metric, sc.floor
             if rec.get("status") == "ok":
                 try:
-                    p["error"], p["extra"] = sc.score(np.asarray(frame.color, dtype=np.float64))
+                    p["error"], p["extra"] = sc.score_frame(frame)
                 except Exception as e:  # noqa: BLE001 - a frame the metric cannot score is that point's error
                     p.update(status="error", message=f"cannot score: {type(e).__name__}: {e}", error=None)
             else:
                 p["error"] = None
             points.append(p)
+            if job.ladder == "marching_cubes":
+                _add_meshing(p, meshed[job.family])
+                points.append(_depth_twin(p, sc.depth_floor))
     mark_pareto(points)
     meta["machine"]["load_after"] = _load()
     tab = tables(points)
@@ -823,6 +1254,16 @@ def run_sweep(out: Path, patterns: Sequence[str] | None = None, renderers: Seque
     (out / "tables.md").write_text(tables_markdown(tab, meta))
     doc["plots"] = [str(p) for p in plot(points, out, meta)]
     return doc
+
+
+def _add_meshing(p: dict, meshed: list[tuple]) -> None:
+    """Time = meshing + render: the i-th meshing run plus the i-th timed render, per run."""
+    setting, _, mesh_times, ntri = next(m for m in meshed if m[0] == p["setting"])
+    p.setdefault("extra", {})
+    p["extra"].update(triangles=ntri, mesh_median_s=float(np.median(mesh_times)))
+    if p.get("status") == "ok":
+        p["extra"]["render_median_s"] = p["time_median_s"]
+        p.update(_stats([a + b for a, b in zip(mesh_times, p["times_s"], strict=True)]))
 
 
 def _finite(v: Any) -> Any:

@@ -125,8 +125,10 @@ def test_sweep_cli(tmp_path, capsys):
     assert cli.main(["sweep", "--scene", "slivers_point", "--quick", "--renderer", "oracle",
                      "--out", str(tmp_path)]) == 0
     assert "sweep.json" in capsys.readouterr().out
-    assert {p["setting"] for p in json.loads((tmp_path / "sweep.json").read_text())["points"]} == \
-        set(sweep.QUICK["coverage"])
+    pts = json.loads((tmp_path / "sweep.json").read_text())["points"]
+    # slivers_point starts two families: the coverage ladder and the raster precision one
+    assert {p["setting"] for p in pts if p["ladder"] == "coverage"} == set(sweep.QUICK["coverage"])
+    assert {p["setting"] for p in pts if p["ladder"] == "precision"} == {v[1] for v in sweep.RASTER_VARIANTS}
     assert cli.main(["sweep", "--scene", "nosuch*", "--out", str(tmp_path)]) == 2
     assert "matches no scene" in capsys.readouterr().err
     assert cli.main(["sweep", "--scene", "cube_depth", "--out", str(tmp_path)]) == 2
@@ -182,3 +184,132 @@ def test_dask_executor_gives_the_same_results_as_the_local_run(tmp_path):
 def test_executor_option_errors_are_usage_errors(tmp_path, capsys):
     assert cli.main(["run", "--scene", "triangle_coverage", "--executor", "ftp://x", "--out", str(tmp_path)]) == 2
     assert "dask://HOST:PORT" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ implicit ladders
+def _ray_sphere(o, d, r=1.0):
+    """First hit of rays o + t d (unit d) with the sphere |p| = r: closed form."""
+    b = d @ o
+    disc = b * b - (o @ o - r * r)
+    t = -b - np.sqrt(np.where(disc >= 0, disc, 0.0))
+    return np.where((disc >= 0) & (t > 0), t, np.inf)
+
+
+def _ray_torus(o, d, big, small):
+    """First hit with the seed's torus about z, ``(|p|^2 + R^2 - r^2)^2 = 4 R^2 (x^2 + y^2)``,
+    from the real roots of its quartic in t (numpy.roots per ray)."""
+    out = np.full(len(d), np.inf)
+    for i, di in enumerate(d):
+        a = np.array([1.0, 2 * di @ o, o @ o + big * big - small * small])  # |p|^2 + R^2 - r^2
+        q = np.array([di[0] ** 2 + di[1] ** 2, 2 * (o[0] * di[0] + o[1] * di[1]), o[0] ** 2 + o[1] ** 2])
+        r = np.roots(np.polysub(np.polymul(a, a), 4 * big * big * q))
+        r = r.real[(np.abs(r.imag) < 1e-7) & (r.real > 0)]
+        if r.size:
+            out[i] = r.min()
+    return out
+
+
+def test_implicit_reference_equals_the_closed_form_ray_intersections():
+    """The certified march (no tracer, no mesh) against closed forms: ray-sphere on the
+    algebraic sphere (Lipschitz bound 2 rho) and on its SDF (bound 1), ray-torus (the
+    quartic) on a row of the torus scene's rays. Hit masks agree except on the rays the
+    reference itself reports uncertain (grazing ones) and hit distances to 1e-9."""
+    sc = load_scene("implicit_sphere").scene
+    eye, dirs, _ = sweep.pixel_rays(sc)
+    exact = _ray_sphere(eye, dirs)
+    bounds = np.array([[-1.3] * 3, [1.3] * 3])
+    for f, lam in ((lambda p: np.sum(p * p, axis=-1) - 1.0, 2 * np.linalg.norm(eye)),
+                   (lambda p: np.linalg.norm(p, axis=-1) - 1.0, 1.0)):
+        t, uncertain = sweep.implicit_reference(f, eye, dirs, bounds, lam)
+        assert np.count_nonzero(np.isfinite(t) != np.isfinite(exact)) <= uncertain <= 20
+        both = np.isfinite(t) & np.isfinite(exact)
+        assert both.sum() > 10000 and np.max(np.abs(t[both] - exact[both])) < 1e-9
+    tsf = load_scene("implicit_torus")
+    surf = sweep.implicit_surface(tsf)
+    eye, dirs, _ = sweep.pixel_rays(tsf.scene)
+    rows = dirs.reshape(160, 160, 3)[[60, 80, 100]].reshape(-1, 3)
+    t, uncertain = sweep.implicit_reference(surf.f, eye, rows, surf.bounds, surf.lipschitz)
+    exact = _ray_torus(eye, rows, 1.0, 0.35)
+    assert np.isfinite(exact).sum() > 100
+    assert np.count_nonzero(np.isfinite(t) != np.isfinite(exact)) <= uncertain
+    both = np.isfinite(t) & np.isfinite(exact)
+    assert np.max(np.abs(t[both] - exact[both])) < 1e-7
+
+
+def test_lipschitz_bounds_of_the_implicit_scenes():
+    """1 for SDFs and their (smooth) CSG; 2 rho for |p|^2 - r^2 (its gradient is 2 p)."""
+    b = np.array([[-1.5] * 3, [1.5] * 3])
+    eye = np.array([0.0, 0.0, 4.0])
+    assert sweep.lipschitz_bound("smooth_union(sphere([0, 0, 0], 1), box([1, 0, 0], [1, 1, 1]), 0.2)", b, eye) == 1
+    assert sweep.lipschitz_bound("algebraic_sphere([0, 0, 0], 1.0)", b, eye) == pytest.approx(8.0)
+    assert sweep.lipschitz_bound("algebraic_torus([0, 0, 0], 1.0, 0.3)", b, eye) == pytest.approx(10.0)
+    assert sweep.lipschitz_bound("algebraic_heart([0, 0, 0], 1.0)", b, eye) is None
+
+
+def test_sphere_tracing_oversteps_a_field_steeper_than_lambda():
+    """|p|^2 - 1 from the eye (|eye| = 3.27): lambda = 1 makes a first step of |eye|^2 - 1
+    = 9.7, longer than the whole way through the sphere (|eye| + 1 = 4.3), so every ray
+    steps over it (hard case 16): every hit pixel is lost, none gained. With the
+    field's bound (2 |eye|) 128 steps find all but a few grazing pixels."""
+    sf = load_scene("implicit_sphere")
+    pts, info = sweep.sphere_tracing_points("trace_implicit_sphere", sf, quick=True)
+    px = {(p["series"], p["setting"]): p for p in pts if p["metric"] == "misclassified_px"}
+    hit_px = info["hit_px"]
+    over = px[("lambda 1 (oversteps), eps 0.001", "steps128")]
+    assert over["error"] == hit_px and over["extra"]["false_hit_px"] == 0
+    bound = px[(f"lambda {info['lipschitz']:.3g} (bound), eps 0.001", "steps128")]
+    assert bound["error"] < 0.01 * hit_px < px[(bound["series"], "steps16")]["error"]
+    assert all(p["n_runs"] >= 5 and p["time_median_s"] > 0 for p in pts)
+    depth = [p for p in pts if p["family"] == "trace_implicit_sphere_depth"]
+    assert all(p["status"] == "no_hits" for p in depth if p["series"].startswith("lambda 1 "))
+
+
+def test_sphere_tracing_depth_error_falls_with_epsilon_on_an_sdf():
+    """On an SDF (csg_difference, lambda = 1) the trace stops where f < eps, so the hit
+    depth error scales with eps: measured ~1.4 eps (a decade of eps, a decade of error);
+    asserted: at least 25x smaller for two decades, and 16 steps misclassify far more pixels
+    than 512 at eps 1e-4 (rays that ran out of steps)."""
+    sf = load_scene("csg_difference")
+    pts, _ = sweep.sphere_tracing_points("trace_csg_difference", sf, settings=["steps16", "steps512"],
+                                         eps_values=[1e-2, 1e-4])
+    err = {(p["params"]["eps"], p["setting"], p["metric"]): p["error"] for p in pts}
+    d = [err[(e, "steps512", "depth_mean_abs")] for e in (1e-2, 1e-4)]
+    assert d[0] > 25 * d[1] > 0, d
+    assert d[1] < 5e-4
+    assert err[(1e-4, "steps16", "misclassified_px")] > 10 * err[(1e-4, "steps512", "misclassified_px")] + 10
+
+
+def test_marching_cubes_ladder_converges_to_the_implicit_surface(tmp_path):
+    """Meshing the sphere finer moves the mesh toward f = 0: fewer misclassified pixels
+    and a depth error falling like the grid spacing squared (linear interpolation on
+    grid edges: 16x per 4x resolution; measured 0.0138 -> 0.00086); time = meshing +
+    render, per run."""
+    doc = sweep.run_sweep(tmp_path, ["implicit_sphere"], ["oracle"], ladders=["marching_cubes"],
+                          settings={"marching_cubes": ["res16", "res64"]})
+    px = {p["setting"]: p for p in doc["points"] if p["family"] == "mc_implicit_sphere"}
+    dep = {p["setting"]: p for p in doc["points"] if p["family"] == "mc_implicit_sphere_depth"}
+    assert px["res16"]["error"] > px["res64"]["error"] >= 0
+    assert dep["res16"]["error"] > 4 * dep["res64"]["error"] > 0
+    for p in px.values():
+        assert p["time_median_s"] >= p["extra"]["mesh_median_s"] and p["time_median_s"] >= p["extra"]["render_median_s"]
+        assert p["extra"]["triangles"] > 0 and len(p["times_s"]) == p["n_runs"] >= 5
+    assert (tmp_path / "sweep_marching_cubes_mc_implicit_sphere.png").exists()
+    assert (tmp_path / "sweep_marching_cubes_mc_implicit_sphere_depth.png").exists()
+
+
+def test_float32_raster_loses_far_from_origin_and_z_fighting():
+    """far_from_origin sits at 1e6, where float32 spacing is 0.0625 units (the scene's
+    own description), about 4 px at this camera: float32 transforms move the cube's
+    outline by pixels; float64 does not. z_fighting_near_far's window depths differ by
+    ~1e-7, ~2 float32 ulps: float32 interpolation lets the back quad through. The
+    inclusive rule (``e >= 0``) covers the quads' shared diagonal twice."""
+    far, _ = sweep.raster_precision_points("fp_far_from_origin", load_scene("far_from_origin"))
+    e = {(p["series"], p["setting"]): p for p in far}
+    assert e[("fixed point (oracle)", "snapped, integer edges")]["error"] == 0
+    assert e[("float64", "top-left")]["error"] <= 5
+    assert e[("float32", "top-left")]["error"] > 100
+    zf, _ = sweep.raster_precision_points("fp_z_fighting_near_far", load_scene("z_fighting_near_far"))
+    z = {(p["series"], p["setting"]): p for p in zf}
+    assert z[("float64", "top-left")]["error"] == 0 and z[("float32", "top-left")]["error"] > 0
+    assert z[("float64", "top-left")]["extra"]["double_hit_px"] == 0
+    assert z[("float64", "e >= 0")]["extra"]["double_hit_px"] > 0
