@@ -407,9 +407,21 @@ def _speed_page(out: Path, tmp: Path, env: Environment) -> None:
     except (OSError, ValueError):
         return
     machine = doc.get("machine") or doc.get("meta", {}).get("machine") or {}
-    plots = [{"src": f"sweep/{p.name}", "name": p.stem} for p in sorted(sweep_dir.glob("sweep_*.png"))]
+    from conformance.sweep import LADDERS  # plots are sweep_<ladder>_<family>.png; ladders hold "_"
+
+    refs = doc.get("references") or {}
+    sections: dict[str, list[dict]] = {}
+    for p in sorted(sweep_dir.glob("sweep_*.png")):
+        rest = p.stem.removeprefix("sweep_")
+        ladder = next((x for x in sorted(LADDERS, key=len, reverse=True) if rest.startswith(x + "_")), "other")
+        family = rest.removeprefix(ladder + "_")
+        ref = refs.get(family.removesuffix("_depth"), {})
+        sections.setdefault(ladder, []).append({"src": f"sweep/{p.name}", "name": p.stem,
+                                                "reference": ref.get("reference", "")})
+    groups = [{"ladder": k, "plots": v} for k, v in sorted(sections.items(), key=lambda kv: (
+        LADDERS.index(kv[0]) if kv[0] in LADDERS else len(LADDERS)))]
     tables = (sweep_dir / "tables.md").read_text() if (sweep_dir / "tables.md").exists() else ""
-    html = env.get_template("speed.html").render(plots=plots, tables=tables, machine=json.dumps(machine),
+    html = env.get_template("speed.html").render(groups=groups, tables=tables, machine=json.dumps(machine),
                                                   **_csp(env, "speed.js"))
     (tmp / "speed.html").write_text(html, encoding="utf-8")
 
