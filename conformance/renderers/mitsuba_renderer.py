@@ -102,18 +102,23 @@ Dr.Jit 1.5.0, see ``tests/conformance/test_mitsuba.py``):
   differently: 1 of 1,329 shadowed px in a test). ``direct`` shadows every light.
   Shadow maps (``method = "map"``) are a rasterizer's approximation that a ray tracer
   does not make: they raise ``ValueError`` (capability ``shadow_map`` not claimed).
-* Environment reflection (``Material.environment``, lat-long maps with the linear filter,
-  unshadowed integrator only): ``reflectivity`` times an ``envmap`` emitter's radiance in
+* Environment reflection (``Material.environment``: lat-long maps with the linear filter and
+  sphere maps; unshadowed integrator only): ``reflectivity`` times an ``envmap`` emitter's radiance in
   the mirror direction ``r = 2 (n.v) n - v`` (n the interpolated vertex normal, v towards
   the eye) is added per pixel, with no ray traced (the oracle's lookup has no
   occlusion), on phong and unlit meshes (the oracle skips flat and vertex_color ones).
   The emitter is Mitsuba's own lat-long parameterization and bilinear filter; the image
   is re-laid out so that it equals the oracle's (:func:`latlong_for_mitsuba`: a half-turn
   ``to_world`` about y and 2H + 1 rows; exact up to float32, except at the two exact
-  poles, where atan2(+-0, +-0) picks a different u). Cube and sphere maps are not
-  drawn: Mitsuba has no such emitter, and resampling them to lat-long would use the
-  oracle's own lookup (circular) and filter twice (measured: cube SSIM 0.9954 with 100 px
-  > 1e-2 on the seams, where the oracle's tie rule decides; sphere p99 2.9e-3).
+  poles, where atan2(+-0, +-0) picks a different u). GL sphere maps (OpenGL 2.1 2.11.4):
+  no emitter either, so the integrator computes the coordinates itself from the seed's
+  formula, r taken to eye space by the view rotation, ``m = 2 sqrt(rx^2 + ry^2 + (rz +
+  1)^2)``, ``(s, t) = (rx / m + 1/2, ry / m + 1/2)``, and reads a ``bitmap`` texture of the
+  map there (clamp to edge, the map's nearest or bilinear filter, GL texel addressing):
+  measured 1.0e-5 on envmap_sphere_map. Cube maps are not drawn: Mitsuba has no cube
+  texture, and resampling one to lat-long would use the oracle's own lookup (circular)
+  and filter twice (measured: SSIM 0.9954 with 100 px > 1e-2 on the seams, where the
+  oracle's tie rule decides).
 * Kernels: material values and the eye are ``dr.opaque`` so that a new scene reuses the
   compiled llvm kernels (else each new material recompiles, ~0.1 s).
 * Variant: ``llvm_ad_rgb`` when libLLVM 19 is found and a child process renders with it
@@ -159,7 +164,7 @@ LIBLLVM19_PATTERNS = (
     "/usr/lib/libLLVM-19.so*",
 )
 #: Environment-map kinds drawn through the unshadowed integrator (not with ``direct``).
-ENVMAP_CAPABILITIES = frozenset({"envmap.latlong"})
+ENVMAP_CAPABILITIES = frozenset({"envmap.latlong", "envmap.sphere"})
 #: Capabilities that live in the unshadowed (Python) integrator, dropped with ``direct``.
 UNSHADOWED_CAPABILITIES = ENVMAP_CAPABILITIES | {"msaa"}
 #: Integrators: ``auto`` = ``unshadowed`` in llvm variants, ``direct`` otherwise.
@@ -418,7 +423,9 @@ def _register_plugins(mi: Any, dr: Any, variant: str) -> None:
             ``face_flat`` = 1) are lit once, at their centroid (``face_centroid``) seen from
             ``eye``, as the oracle does (one color per face); other faces at the hit point.
             ``env_0`` ... ``env_{n-1}`` (``env_count`` = n): ``envmap`` emitters, not part
-            of the scene; where a face's ``face_env`` is k, ``face_reflectivity`` times
+            of the scene (or, where ``env_kind_k`` is ``sphere``, bitmap textures read at the
+            GL sphere-map coordinates of r in eye space, rows ``view_0..2``); where a face's
+            ``face_env`` is k, ``face_reflectivity`` times
             env_k's radiance in the mirror direction ``r = 2 (n.v) n - v`` is added (``n``
             the interpolated ``vertex_env_normal``, ``v`` towards ``eye``). No ray is
             traced for it: the oracle's environment lookup has no occlusion.
@@ -429,6 +436,10 @@ def _register_plugins(mi: Any, dr: Any, variant: str) -> None:
                 self.eye = opaque(mi.Point3f, [float(c) for c in props.get("eye", [0.0] * 3)])
                 self.shadowed = {x for x in str(props.get("shadowed", "")).split(",") if x}
                 self.envs = [props.get(f"env_{k}") for k in range(int(props.get("env_count", 0)))]
+                # per environment: "latlong" (an envmap emitter) or "sphere" (a bitmap texture)
+                self.env_kinds = [str(props.get(f"env_kind_{k}", "latlong")) for k in range(len(self.envs))]
+                self.view_rows = [opaque(mi.Vector3f, [float(c) for c in props.get(f"view_{i}", [0.0] * 3)])
+                                  for i in range(3)]
                 # MSAA: evaluate at the pixel center on the primitive the sample ray hit
                 self.center = bool(props.get("center", False))
                 self.ortho = bool(props.get("ortho", False))
@@ -512,6 +523,13 @@ def _register_plugins(mi: Any, dr: Any, variant: str) -> None:
                 r = dr.normalize(2.0 * dr.dot(n, v) * n - v)
                 look = dr.zeros(mi.SurfaceInteraction3f)
                 look.wi = -r  # an envmap emitter is evaluated in direction -si.wi (world space)
+                if "sphere" in self.env_kinds:
+                    # GL sphere map (OpenGL 2.1 2.11.4), own code: r in eye space,
+                    # m = 2 sqrt(rx^2 + ry^2 + (rz + 1)^2), (s, t) = (rx / m, ry / m) + 1/2
+                    re = mi.Vector3f(*(dr.dot(row, r) for row in self.view_rows))
+                    m = 2.0 * dr.sqrt(re.x * re.x + re.y * re.y + (re.z + 1.0) * (re.z + 1.0))
+                    m = dr.select(m > 0, m, 1.0)  # r = (0, 0, -1) has no sphere-map point
+                    look.uv = mi.Point2f(re.x / m + 0.5, re.y / m + 0.5)
                 out = mi.Spectrum(0.0)
                 for k, env in enumerate(self.envs):
                     sel = valid & (env_id == float(k))
@@ -724,8 +742,8 @@ class MitsubaRenderer(Renderer):
     ``availability()`` drops ``envmap.latlong`` from the instance's capabilities (its
     reflection lookup lives in the Python integrator) and ``msaa`` (the pixel-center
     evaluation lives there too). Not claimed: ``shadow_map`` (a ray tracer has none),
-    ``top_left_rule`` (no ties on shared edges to break), ``envmap.cube`` (no such
-    emitter), ``solid_texture`` (not implemented; it raises), ``analytic`` coverage.
+    ``top_left_rule`` (no ties on shared edges to break), ``envmap.cube`` (no cube
+    texture), ``solid_texture`` (not implemented; it raises), ``analytic`` coverage.
     """
 
     name = "mitsuba"
@@ -836,8 +854,11 @@ class MitsubaRenderer(Renderer):
                                      "shadowed": ",".join(shadowed), "env_count": len(envs),
                                      "center": center, "ortho": cam.kind == "orthographic",
                                      "fwd": fwd.tolist(), "shift": shift.tolist()}
+            view = scene.camera.view()
+            inner.update({f"view_{i}": view[i, :3].tolist() for i in range(3)})
             for k, env in enumerate(envs):
                 inner[f"env_{k}"] = self._envmap(mi, env)
+                inner[f"env_kind_{k}"] = env.kind
                 passes.append(f"mitsuba:envmap:{k}:{env.kind}")
             # the integrator's own AOVs: position and ka where it evaluated the color, and the hit
             out = self._render(mi, sensor, {**shapes, **lights}, inner)
@@ -895,11 +916,11 @@ class MitsubaRenderer(Renderer):
                     raise ValueError(f"texture {detail.name!r}: wrap {detail.wrap!r} has no Mitsuba counterpart "
                                      f"(bitmap wraps: {', '.join(_WRAP_MODES)})")
             if _reflects(m):
-                if mat.environment.kind != "latlong":
+                if mat.environment.kind not in ("latlong", "sphere"):
                     raise ValueError(f"environment {mat.environment.name!r}: kind {mat.environment.kind!r} not "
-                                     "supported (Mitsuba's envmap emitter is a latitude-longitude map; "
-                                     "cube and sphere maps would have to be resampled by the oracle's own lookup)")
-                if mat.environment.filter != "linear":
+                                     "supported (Mitsuba's envmap emitter is a latitude-longitude map; a "
+                                     "cube map would have to be resampled by the oracle's own lookup)")
+                if mat.environment.kind == "latlong" and mat.environment.filter != "linear":
                     raise ValueError(f"environment {mat.environment.name!r}: filter {mat.environment.filter!r} "
                                      "not supported (Mitsuba's envmap emitter interpolates bilinearly only)")
                 if integrator != "unshadowed":
@@ -954,7 +975,17 @@ class MitsubaRenderer(Renderer):
 
     @staticmethod
     def _envmap(mi: Any, env: EnvironmentMap) -> Any:
-        """An ``envmap`` emitter (not added to the scene) showing ``env`` in oracle directions."""
+        """An ``envmap`` emitter (not added to the scene) showing ``env`` in oracle directions,
+        or for a sphere map a ``bitmap`` texture of its image (clamp to edge, the map's filter,
+        rows flipped: t = 0 is the bottom row) that the integrator reads at (s, t)."""
+        if env.kind == "sphere":
+            img = np.asarray(env.image, np.float64)[::-1]
+            if img.shape[0] == 1:
+                img = np.repeat(img, 2, axis=0)
+            if img.shape[1] == 1:
+                img = np.repeat(img, 2, axis=1)
+            return mi.load_dict({"type": "bitmap", "bitmap": mi.Bitmap(np.ascontiguousarray(img, np.float32)),
+                                 "raw": True, "filter_type": _FILTER_TYPES[env.filter], "wrap_mode": "clamp"})
         img = latlong_for_mitsuba(env.image)
         return mi.load_dict({"type": "envmap", "bitmap": mi.Bitmap(np.ascontiguousarray(img, np.float32)),
                              "to_world": mi.ScalarTransform4f(ENV_TO_WORLD.tolist())})

@@ -166,11 +166,11 @@ def test_capabilities_are_the_documented_names() -> None:
         "coverage", "depth", "perspective", "orthographic", "vertex_color", "unlit",
         "blinn_phong", "phong_shading", "flat_shading", "near_clip", "multiple_lights",
         "texture.nearest", "texture.bilinear", "light.spot", "light.directional", "shadow.ray",
-        "envmap.latlong", "msaa", "ssaa", "gouraud_shading", "ao_map", "normal_map", "bump"}
+        "envmap.latlong", "envmap.sphere", "msaa", "ssaa", "gouraud_shading", "ao_map", "normal_map", "bump"}
     assert r.missing(["coverage", "msaa", "ssaa", "gouraud_shading", "bump", "normal_map", "ao_map"]) == []
     # what a ray tracer does not do (a rasterizer's fill rule, shadow maps), or this adapter cannot do honestly
-    assert r.missing(["shadow_map", "envmap.cube", "envmap.sphere", "solid_texture", "top_left_rule"]) == [
-        "shadow_map", "envmap.cube", "envmap.sphere", "solid_texture", "top_left_rule"]
+    assert r.missing(["shadow_map", "envmap.cube", "solid_texture", "top_left_rule"]) == [
+        "shadow_map", "envmap.cube", "solid_texture", "top_left_rule"]
     with pytest.raises(ValueError, match="integrator"):
         MitsubaRenderer("path")
 
@@ -969,21 +969,20 @@ def test_two_environments_on_phong_unlit_and_flat_meshes(available: MitsubaRende
         "mitsuba:envmap:0:latlong", "mitsuba:envmap:1:latlong"]
 
 
-def test_cube_and_sphere_maps_and_direct_are_not_applicable(available: MitsubaRenderer) -> None:
-    """Mitsuba has only lat-long environment emitters. Resampling a cube or sphere map to
-    one would call the oracle's own lookup (what those scenes test) and filter twice:
-    measured (factor 8 resampling) cube SSIM 0.9954, max abs 0.45, 100 px > 1e-2 on the
-    face seams (where r has tied major axes and GL's tie rule picks the face); sphere map p99
-    2.9e-3. So they are n/a; the ``direct`` integrator draws no reflections at all."""
-    for name, cap, kind in (("envmap_cube_reflection", "envmap.cube", "cube"),
-                            ("envmap_sphere_map", "envmap.sphere", "sphere")):
-        sf = load_scene(name)
-        assert available.missing(sf.requires) == [cap]
-        with pytest.raises(ValueError, match=f"kind '{kind}'"):
-            available.render(sf.scene)
+def test_cube_maps_and_direct_are_not_applicable(available: MitsubaRenderer) -> None:
+    """Mitsuba has only lat-long environment emitters. Resampling a cube map to one would
+    call the oracle's own lookup (what the scene tests) and filter twice: measured (factor 8
+    resampling) SSIM 0.9954, max abs 0.45, 100 px > 1e-2 on the face seams (where r has tied
+    major axes and GL's tie rule picks the face). So it is n/a; the ``direct`` integrator
+    draws no reflections at all."""
+    sf = load_scene("envmap_cube_reflection")
+    assert available.missing(sf.requires) == ["envmap.cube"]
+    with pytest.raises(ValueError, match="kind 'cube'"):
+        available.render(sf.scene)
     direct = MitsubaRenderer("direct")
     assert direct.availability() == (True, "")
-    assert direct.missing(["envmap.latlong", "light.spot", "shadow.ray"]) == ["envmap.latlong"]
+    assert direct.missing(["envmap.latlong", "envmap.sphere", "light.spot", "shadow.ray"]) == [
+        "envmap.latlong", "envmap.sphere"]
     with pytest.raises(ValueError, match="unshadowed integrator"):
         direct.render(load_scene("envmap_latlong").scene)
     nearest = dataclasses.replace(load_scene("envmap_latlong").scene.meshes[0].material.environment,
@@ -1213,5 +1212,54 @@ def test_detail_map_scenes_match_the_oracle(available: MitsubaRenderer, name: st
     effect = float(np.abs(oracle_render(plain).color - g.color).max())
     report(name, max_abs=err, effect=effect, ssim=ssim(f.color, g.color))
     assert effect > 0.05
+    assert coverage_diff(f, g) == 0
+    assert err < 1e-4
+
+
+@pytest.mark.parametrize("up", [(0.0, 1.0, 0.0), (1.0, 0.0, 0.0)])
+def test_sphere_map_coordinates_in_closed_form(available: MitsubaRenderer, up: tuple) -> None:
+    """A mirror quad (n = -gaze) under a 90 degree perspective camera: in eye space the
+    reflection of pixel (x, y)'s view ray is r = normalize(dx, dy, 1), (dx, dy) the pixel
+    center in NDC, whatever the camera's roll. A sphere map whose red and green are the
+    texel centers' s and t (linear, so bilinear filtering returns s and t in the interior)
+    then shows GL's ``s = rx / m + 1/2``, ``t = ry / m + 1/2``, ``m = 2 sqrt(rx^2 + ry^2 +
+    (rz + 1)^2)`` (OpenGL 2.1 2.11.4). The rolled camera (up = +x) fails if r is not taken
+    to eye space. Measured: 1.2e-7."""
+    n = 16
+    s_ramp = (np.arange(n) + 0.5) / n
+    img = np.zeros((n, n, 3))
+    img[..., 0] = s_ramp[None, :]
+    img[..., 1] = s_ramp[::-1, None]  # row 0 is the top: t = 1
+    env = EnvironmentMap("ramp", "sphere", img)
+    mat = Material(kind="blinn_phong", ka=0.0, kd=0.0, ks=0.0, environment=env, reflectivity=1.0)
+    mesh = quad(10.0, 10.0, mat, normals=[[0.0, 0.0, 1.0]] * 4)
+    scene = pixel_scene("perspective", (mesh,))
+    scene = dataclasses.replace(scene, camera=dataclasses.replace(scene.camera, up=np.array(up)))
+    f = available.render(scene)
+    y, x = np.mgrid[0:8, 0:8]
+    r = np.stack([(x + 0.5) / 4 - 1, (y + 0.5) / 4 - 1, np.ones((8, 8))], axis=-1)
+    r /= np.linalg.norm(r, axis=-1, keepdims=True)
+    m = 2.0 * np.sqrt(r[..., 0] ** 2 + r[..., 1] ** 2 + (r[..., 2] + 1.0) ** 2)
+    expect = np.stack([r[..., 0] / m + 0.5, r[..., 1] / m + 0.5], axis=-1)
+    err = float(np.abs(f.color[::-1][..., :2] - expect).max())
+    report(f"sphere map coordinates up={up}", max_err=err, passes=",".join(f.passes))
+    assert err < 1e-5
+    assert np.allclose(f.color[..., 2], 0.0)
+    assert "mitsuba:envmap:0:sphere" in f.passes
+
+
+def test_envmap_sphere_map_scene(available: MitsubaRenderer) -> None:
+    """envmap_sphere_map against the oracle (its sphere_map_lookup; here the adapter's own
+    coordinates and Mitsuba's bitmap filter, no resampling). Measured: 0 coverage px, max abs
+    1.0e-5, SSIM 1.000000."""
+    sf = load_scene("envmap_sphere_map")
+    assert available.missing(sf.requires) == []
+    f, g = available.render(sf.scene), oracle_render(sf.scene)
+    err = float(np.abs(f.color - g.color).max())
+    plain = dataclasses.replace(sf.scene, meshes=tuple(dataclasses.replace(
+        m, material=dataclasses.replace(m.material, environment=None)) for m in sf.scene.meshes))
+    effect = float(np.abs(oracle_render(plain).color - g.color).max())
+    report("envmap_sphere_map", max_abs=err, effect=effect, ssim=ssim(f.color, g.color))
+    assert effect > 0.3
     assert coverage_diff(f, g) == 0
     assert err < 1e-4
