@@ -1264,6 +1264,13 @@ class PyrenderRenderer(Renderer):
                          "pyramid uploaded level by level (not glGenerateMipmap), GL filters, "
                          "wrap modes, TEXTURE_LOD_BIAS, border color 0; bicubic and EWA are "
                          "not GL filters (n/a)"),
+            "shadows": ("map: the adapter's own depth pass per light (RG32F depth + slope, "
+                        "DEPTH_COMPONENT32F test, single-sample), nearest-texel tests with "
+                        "constant + slope-scaled bias and k x k PCF in mesh.vert/mesh.frag; "
+                        "ray: n/a"),
+            "ssaa": ("ssaaK: K-times larger single-sample render, vertices rounded to the "
+                     "oracle's subpixel grid in mesh.vert, box-averaged color and coverage, "
+                     "nearest-sample depth"),
             "anisotropy": (f"{limits['anisotropy_extension']}, GL_MAX_TEXTURE_MAX_ANISOTROPY "
                            f"{limits['max_anisotropy']:g}"),
             "GL_MAX_TEXTURE_LOD_BIAS": f"{limits['max_lod_bias']:g}",

@@ -1076,3 +1076,29 @@ def test_jaggies_ssaa4_scene(pyr, avail):
     assert mask_diff(f, o) == 0
     assert color_err(f, o).max() <= 1e-6
     assert len(np.unique(f.color[..., 0])) > 10  # intermediate values along the edge
+
+
+def test_two_shadowed_lights_share_the_map_texture(pyr, avail):
+    """Two shadow-mapped lights of different map sizes (64^2 directional, 32^2 spot with
+    PCF 3) and an unshadowed point light: the maps are bands of one texture (rows 0-63,
+    64-95; _shadow_plan), each light's lookup reads its own band. The shadow effect equals
+    the oracle's (measured max 1.2e-6), and each light's shadow is really there."""
+    require(*avail)
+    from oracle.scene import PointLight as Pt
+
+    d = _shadow_test_scene("directional", "phong", 1)
+    s = _shadow_test_scene("spot", "phong", 3)
+    spot = dataclasses.replace(s.lights[0], shadow=dataclasses.replace(s.lights[0].shadow, size=32))
+    dirl = dataclasses.replace(d.lights[0], intensity=np.array([0.5, 0.5, 0.5]))
+    sc = dataclasses.replace(d, lights=(dirl, Pt([2.0, 2.0, 2.0], [2.0, 2.0, 2.0]), spot))
+    f, o, dt = both(pyr, sc)
+    report("two shadowed lights", f, o, dt)
+    assert f.passes == ["upload", "shadow_map:0:64", "shadow_map:2:32", "forward", "readback"]
+    assert o.passes.count("shadow_map:0:64") == 1 and o.passes.count("shadow_map:2:32") == 1
+    lit, lit_o = pyr.render(_unshadowed(sc)), oracle_render(_unshadowed(sc))
+    effect = np.abs((lit.color - f.color).astype(np.float64) - (lit_o.color - o.color)).max(axis=-1)
+    assert mask_diff(f, o) == 0 and effect.max() < 2e-5
+    for k in (0, 2):  # each light alone shadowed: its own shadow darkens pixels
+        one = tuple(li if i == k else dataclasses.replace(li, shadow=None) for i, li in enumerate(sc.lights))
+        g = pyr.render(dataclasses.replace(sc, lights=one))
+        assert ((lit.color - g.color).max(axis=-1) > 0.02).sum() >= 100
