@@ -7,25 +7,11 @@ import zlib
 
 import numpy as np
 import pytest
+from scene_text import minimal_scene
 
 from conformance import cli
 
-BASE = """topic = "t"
-[image]
-width = 32
-height = 32
-[camera]
-eye = [0, 0, 2]
-target = [0, 0, 0]
-[materials.m]
-type = "unlit"
-[[meshes]]
-name = "tri"
-primitive = "triangles"
-material = "m"
-positions = [[0, 0, 0], [1, 0, 0], [0, 1, 0]]
-indices = [[0, 1, 2]]
-"""
+BASE = minimal_scene(32)
 
 TEXTURED = BASE.replace('[materials.m]\ntype = "unlit"', '[textures.t]\nfile = "TEX"\n[materials.m]\ntype = "unlit"\ntexture = "t"') \
     .replace('primitive = "triangles"', 'primitive = "quad"').replace(

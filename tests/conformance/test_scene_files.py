@@ -3,26 +3,11 @@
 import textwrap
 
 import pytest
+from scene_text import minimal_scene
 
 from conformance.scene import SceneError, load_scene, parse_scene, scene_names, select_scenes
 
-MINIMAL = """
-topic = "t"
-[image]
-width = 16
-height = 16
-[camera]
-eye = [0, 0, 2]
-target = [0, 0, 0]
-[materials.m]
-type = "unlit"
-[[meshes]]
-name = "tri"
-primitive = "triangles"
-material = "m"
-positions = [[0, 0, 0], [1, 0, 0], [0, 1, 0]]
-indices = [[0, 1, 2]]
-"""
+MINIMAL = minimal_scene(16)
 
 
 def test_canonical_scenes_load():
