@@ -42,6 +42,26 @@ Ladders (each scene is changed programmatically with ``dataclasses.replace``; no
     from the oracle; the floor is the rounding of the oracle's result to the float32 a
     Frame stores.
 
+``sphere_tracing``
+    :func:`oracle.implicit.sphere_trace` over the camera's pixel-center rays on the
+    SDF/implicit scenes, max_steps 8..512 x eps 1e-2..1e-6 (one series per eps; fields
+    whose Lipschitz bound exceeds 1, the algebraic sphere and torus, also with lambda = 1,
+    which oversteps: hard case 16). Scored by misclassified pixels (hit mask) and, in a
+    ``<family>_depth`` twin plot, the mean absolute eye-depth error over pixels both hit,
+    against :func:`implicit_reference`: a certified ray march of the field that uses
+    neither the tracer nor a mesh (tested against closed-form ray-sphere and ray-torus).
+    Time: the trace alone, in this process.
+``marching_cubes``
+    the same scenes meshed by :func:`oracle.implicit.marching_cubes` at 8..256 points per
+    axis and rendered by each renderer, scored like sphere tracing against the same
+    reference; time = meshing (this process) + render (worker), summed run by run.
+``precision`` (raster)
+    on the hard cases slivers_point, far_from_origin, fan_shared_edges,
+    z_fighting_near_far and sphere_blinn_phong: the oracle's fixed-point raster against
+    float64 and float32 pipelines (transforms, :func:`oracle.raster.rasterize_float` edge
+    functions with the top-left or the inclusive rule, barycentric depth interpolation,
+    z-buffer), scored by pixels whose visible triangle differs (:func:`raster_precision_points`).
+
 Timing: every renderer runs in its own worker process (:class:`conformance.runner.Worker`,
 one renderer per process, as pyrender needs); a point is one warm-up render (shader and
 kernel compilation, caches) then ``repeats`` (>= 5) renders, each timed inside the worker
@@ -1027,7 +1047,9 @@ def tables_markdown(tab: dict[str, dict], meta: dict) -> str:
              f"Machine: {meta['machine']['platform']}, {meta['machine']['cpu']}, {meta['machine']['cpus']} CPUs; "
              f"load average {meta['machine']['load_before']} before, {meta['machine']['load_after']} after. "
              f"{meta['date']}, commit {meta['git_commit']}.",
-             f"Times: median of {meta['repeats']} renders after one warm-up, inside the renderer's worker process.",
+             f"Times: median of {meta['repeats']} runs after one warm-up: renders inside the renderer's worker "
+             "process (marching cubes: plus the meshing, timed in the sweep process); sphere tracing and precision: "
+             "the traced or computed stage alone, in the sweep process.",
              ""]
     for key, t in tab.items():
         m = t["metric"]

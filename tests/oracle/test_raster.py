@@ -56,14 +56,17 @@ def test_fan_shared_vertex_and_edges_cover_once(n, phase, radius, center):
     for i in range(n):
         total += R.coverage_mask([center, ring[i], ring[(i + 1) % n]], 32, 32)[..., 0]
     assert total.max() <= 1
-    # every sample strictly inside the polygon is covered exactly once
+    # every sample strictly inside the polygon is covered exactly once; "strictly" means
+    # farther from the edge than snapping can move it (each vertex by <= sqrt(2)/512 px,
+    # so an edge by < 2^-8 px; a margin of 1e-3 radius was below that and failed on
+    # n=6, phase=4.4453125, radius=4, center=(0, 1.103515625))
     ys, xs = np.mgrid[0:32, 0:32]
     px, py = xs + 0.5, 31 - ys + 0.5
     inside = np.ones((32, 32), bool)
     for i in range(n):
         p0, p1 = ring[i], ring[(i + 1) % n]
         e = (p1[0] - p0[0]) * (py - p0[1]) - (p1[1] - p0[1]) * (px - p0[0])
-        inside &= e > 1e-3 * radius
+        inside &= e > np.hypot(*(p1 - p0)) * 2.0 ** -8
     assert np.all(total[inside] == 1)
 
 
