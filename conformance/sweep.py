@@ -442,7 +442,7 @@ class Scorer:
             self.floor = metrics.aliasing_floor(ref, ref_mtf=self.mtf).ae_db
             self.info["floor_source"] = "aliasing_floor: the reference against itself shifted by (1/4, 1/4) px"
         elif self.ladder == "marching_cubes":
-            self.implicit = ImplicitReference(sf)
+            self.implicit = implicit_reference_of(sf)
             self.metric = "misclassified_px"
             self.floor = float(self.implicit.uncertain)
             self.depth_floor = self.implicit.depth_floor
@@ -762,6 +762,18 @@ class ImplicitReference:
         return float(np.count_nonzero(hit != self.hit)), extra
 
 
+_REFERENCES: dict[tuple[str, str], ImplicitReference] = {}
+
+
+def implicit_reference_of(sf: SceneFile) -> ImplicitReference:
+    """:class:`ImplicitReference` of a scene, built once per scene and sweep process (the
+    sphere-tracing and marching-cubes ladders share it)."""
+    key = (sf.name, sf.sha256)
+    if key not in _REFERENCES:
+        _REFERENCES[key] = ImplicitReference(sf)
+    return _REFERENCES[key]
+
+
 def _depth_twin(p: dict, floor: float) -> dict:
     """The depth-error point of a misclassification point: same run, own plot."""
     q = {**p, "family": p["family"] + "_depth", "metric": "depth_mean_abs", "floor": floor}
@@ -794,7 +806,7 @@ def sphere_tracing_points(fam: str, sf: SceneFile, repeats: int = MIN_REPEATS, q
     epsilons."""
     from oracle.implicit import sphere_trace
 
-    ref = ImplicitReference(sf)
+    ref = implicit_reference_of(sf)
     lam = ref.surface.lipschitz
     lams = (1.0,) if lam == 1.0 else (1.0, lam)
     steps = QUICK["trace_steps"] if quick else TRACE_STEPS
