@@ -173,10 +173,12 @@ def parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("sweep", help="speed-vs-error ladders: time and error per quality setting")
     sp.add_argument("--scene", action="append",
                     help="name or glob of the scenes whose ladders to run (repeatable; default all: jaggies, "
-                         "siemens_star, slivers, texture_minification, zone_plate, shadow_*, sphere_blinn_phong)")
+                         "siemens_star, slivers, texture_minification, zone_plate, shadow_*, sphere_blinn_phong, "
+                         "the implicit scenes and the precision hard cases)")
     sp.add_argument("--out", default="reports/sweep")
     sp.add_argument("--renderer", default="oracle,pyrender", help="comma-separated renderers, as for run")
-    sp.add_argument("--ladder", help="comma-separated subset of coverage, texture, shadow, precision")
+    sp.add_argument("--ladder", help="comma-separated subset of coverage, texture, shadow, precision, sphere_tracing, "
+                         "marching_cubes")
     sp.add_argument("--repeats", type=int, default=5, help="timed runs per point after one warm-up (>= 5)")
     sp.add_argument("--quick", action="store_true", help="short ladders (a few settings each)")
     sp.set_defaults(func=cmd_sweep)
