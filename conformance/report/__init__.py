@@ -439,15 +439,14 @@ def _map(fn, jobs: list[dict]) -> list[dict]:
     if n < 2 or len(jobs) < PARALLEL_MIN_SCENES:
         return [fn(j) for j in jobs]
     import multiprocessing as mp
-    import sys
-    import threading
     from concurrent.futures import ProcessPoolExecutor
 
-    # fork when it is safe (Linux, no other threads): no re-import of __main__, no start-up
-    # cost; otherwise spawn (which needs an importable __main__: else the serial fallback)
-    method = "fork" if sys.platform == "linux" and threading.active_count() == 1 else "spawn"
+    # spawn, never fork: a forked child inherits locks of native thread pools it does not
+    # have (GNU OpenMP in FLIP's evaluator: after the parent has run FLIP once, a forked
+    # worker hung in its first FLIP call; threading.active_count() does not see such threads).
+    # spawn needs an importable __main__; where there is none, the serial fallback below.
     try:
-        with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context(method)) as ex:
+        with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn")) as ex:
             # big scenes first, so that the workers finish together
             order = sorted(range(len(jobs)), key=lambda i: -len(jobs[i]["pairs"]) - 4 * jobs[i]["aliasing"])
             futs = {i: ex.submit(fn, jobs[i]) for i in order}

@@ -342,3 +342,37 @@ def test_speed_page_from_a_sweep(tmp_path):
     page = (tmp_path / "speed.html").read_text()
     assert 'src="sweep/sweep_coverage_jaggies.png"' in page and "&lt;b&gt;time&lt;/b&gt;" in page
     assert 'href="speed.html"' in (tmp_path / "index.html").read_text()
+
+
+REPORT_AFTER_FLIP = '''
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from conformance import metrics, report, runner
+from conformance.scene import select_scenes
+
+if __name__ == "__main__":
+    out = Path(sys.argv[1])
+    a = np.random.default_rng(0).random((64, 64, 3)).astype(np.float32)
+    metrics.flip(a, a * 0.9)  # FLIP's native (OpenMP) thread pool now exists in this process
+    runner.run(select_scenes(["jaggies_*", "siemens_star_*", "triangle_coverage", "cube_depth"]), ["oracle"], out)
+    report.build(out)  # >= PARALLEL_MIN_SCENES scenes: built in worker processes
+    print("built", len(list((out / "scenes").glob("*.html"))))
+'''
+
+
+def test_parallel_report_build_after_flip_in_the_parent(tmp_path):
+    """Regression: report workers were forked; a process that had run FLIP once (as a test
+    session or a ``conformance run`` does) hung forever in the workers' first FLIP call."""
+    import subprocess
+    import sys
+
+    assert report.PARALLEL_MIN_SCENES <= 9
+    script = tmp_path / "build_after_flip.py"
+    script.write_text(REPORT_AFTER_FLIP)
+    p = subprocess.run([sys.executable, str(script), str(tmp_path / "out")], capture_output=True, text=True,
+                       timeout=300, cwd=Path(__file__).resolve().parents[2])
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert p.stdout.strip().endswith("built 9")
