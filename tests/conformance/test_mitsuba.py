@@ -1147,8 +1147,11 @@ def test_gouraud_interpolates_vertex_colors_with_mitsubas_barycentrics(available
     ys, xs = np.nonzero(f.aovs["mask"][::-1] > 0)
     p = np.stack([xs + 0.5, ys + 0.5], axis=1)
     a, b, c = tri[0, :2], tri[1, :2], tri[2, :2]
-    area = np.cross(b - a, c - a)
-    lam = np.stack([np.cross(c - b, p - b), np.cross(a - c, p - c), np.cross(b - a, p - a)], axis=1) / area
+    def cross(u, w):  # z of the 2-D cross product (np.cross on 2-vectors is deprecated)
+        return u[..., 0] * w[..., 1] - u[..., 1] * w[..., 0]
+
+    area = cross(b - a, c - a)
+    lam = np.stack([cross(c - b, p - b), cross(a - c, p - c), cross(b - a, p - a)], axis=1) / area
     expect = lam @ vcol
     err = float(np.abs(f.color[::-1][ys, xs] - expect).max())
     sf = load_scene("shading_gouraud")
