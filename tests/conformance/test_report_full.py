@@ -1,6 +1,7 @@
 """The report of a full run (issue 7's bar): every canonical scene, the oracle, pyrender,
 Mitsuba and the example candidate ``mini`` (installed as an outside package, entry point
-``gfx_oracle.renderers``), checked in real headless Chromium.
+``gfx_oracle.renderers``), plus the quick sweep ``make run`` adds for the speed page,
+checked in real headless Chromium.
 
 test_report.py checks each feature of the report on small, contrived runs (every verdict,
 markup in scene fields); this module checks that the real thing, at full size, holds up:
@@ -19,7 +20,7 @@ import pytest
 from strict import require
 from test_report import _assert_page_ok, _distinct_colors, _pages, _url
 
-from conformance import report, runner
+from conformance import report, runner, sweep
 from conformance.scene import scene_names, select_scenes
 
 CHROMIUM = shutil.which("chromium")
@@ -33,6 +34,7 @@ def full_run(tmp_path_factory):
     results, meta = runner.run(select_scenes(None), RENDERERS, out, jobs=2, timeout=300)
     for r in RENDERERS:
         require(meta["renderers"][r]["available"], f"{r}: {meta['renderers'][r].get('reason')}")
+    sweep.run_sweep(out / "sweep", quick=True, log=lambda _msg: None)  # what `make run` adds
     index = report.build(out)
     return out, index, results
 
@@ -68,7 +70,7 @@ def test_full_report_weighs_under_50_mb(full_run):
 
 def test_every_page_loads_cleanly_and_every_image_decodes(full_run, page):
     out, index, results = full_run
-    pages = _pages(out)
+    pages = [*_pages(out), out / "speed.html"]
     for p in pages:
         _assert_page_ok(page, p)
     # a scene every renderer draws shows golden + 4 renders + 3 x (error, FLIP) maps at least
@@ -111,3 +113,16 @@ def test_two_clicks_to_the_wrong_pixels_of_a_real_renderer(full_run, page):
     text = page.eval("document.getElementById(location.hash.slice(1)).innerText")
     assert re.search(r"coverage_diff_px", text) and "attribution" in text.lower()
     assert page.problems() == []
+
+
+def test_speed_page_shows_every_ladder_of_the_sweep(full_run, page):
+    out, _, _ = full_run
+    doc = json.loads((out / "sweep" / "sweep.json").read_text())
+    ladders = {p["ladder"] for p in doc["points"]}
+    assert set(sweep.LADDERS) <= ladders  # every ladder of issue 8 ran
+    page.goto(_url(out / "speed.html"))
+    srcs = page.eval("[...document.images].filter(i => i.naturalWidth > 0).map(i => i.getAttribute('src'))")
+    for ladder in sweep.LADDERS:
+        assert any(f"sweep_{ladder}_" in s for s in srcs), ladder
+    assert page.problems() == []
+    assert _distinct_colors(page.screenshot()) > 16
