@@ -55,6 +55,9 @@ def test_full_run_is_complete_without_errors(full_run):
     bad = [(r.scene, r.renderer, r.verdict, r.message[:80]) for r in results if r.verdict in ("error", "unavailable")]
     assert bad == []  # issue 5: no error and no unavailable
     assert all(r.verdict == "pass" for r in results if r.renderer == "oracle")
+    drawn = {k: sum(r.renderer == k and r.verdict in ("pass", "fail") for r in results) / len(names)
+             for k in ("pyrender", "mitsuba")}
+    assert drawn["pyrender"] >= 0.8 and drawn["mitsuba"] >= 0.6, drawn  # issue 5's bars
     for r in results:  # every n/a says why
         assert r.verdict != "n/a" or r.message.startswith("renderer lacks: "), (r.scene, r.renderer, r.message)
     assert len(list((out / "scenes").glob("*.html"))) == len(names)
