@@ -69,7 +69,7 @@ from oracle import camera as cam
 from oracle import texture as tx
 from oracle.interpolate import perspective_correct, perspective_correct_derivatives
 from oracle.lighting import Shadows, incident
-from oracle.pipeline import GUARD_BAND_PX, detail_normal, reflection, screen_barycentric
+from oracle.pipeline import clip_planes, detail_normal, reflection, screen_barycentric
 from oracle.raster import parse_samples
 from oracle.scene import DirectionalLight, Frame, Scene, Texture
 from oracle.shading import ambient, diffuse, n_dot_half, specular
@@ -725,8 +725,7 @@ class _Surface:
         view = scene.camera.view()
         proj = scene.camera.projection(scene.aspect)
         self.md = []
-        guard = GUARD_BAND_PX / (0.5 * max(w, h))  # the planes oracle.pipeline clips against
-        planes = [cam.NEAR_PLANE, *cam.guard_band_planes(guard)]
+        planes = clip_planes(scene)  # the planes oracle.pipeline clips against
         for mesh in scene.meshes:
             hom = np.concatenate([mesh.positions, np.ones((len(mesh.positions), 1))], axis=1)
             world4 = hom @ mesh.model.T

@@ -53,9 +53,24 @@ from oracle.texturing import TextureSampler
 from oracle.transform import normal_matrix
 from oracle.vector import normalize
 
-#: Guard band (in pixels) beyond which triangles are clipped so that snapped screen
-#: coordinates stay small enough for exact int64 edge functions.
-GUARD_BAND_PX = 2.0**20
+
+def guard_band_px(bits: int) -> float:
+    """How far beyond the image's center triangles may reach, in pixels, before they are
+    clipped: ``2^(28 - bits)`` (2^20 px at 8 subpixel bits, 4,096 at 16).
+
+    Not in the seed (D3D11 section 15.3 "Guard band"). With the image's half-size at most
+    2^12 px (``MAX_IMAGE_SIDE`` 8192), snapped coordinates then stay within 2^29 fixed-point
+    units, differences within 2^30, and the products of the edge functions within 2^61:
+    exact in int64. A fixed 2^20 px band overflowed from 12 subpixel bits on (a triangle
+    covering the whole screen drew nothing)."""
+    return 2.0 ** (28 - int(bits))
+
+
+def clip_planes(scene: Scene) -> list[NDArray]:
+    """The planes the pipeline clips triangles against, in clip space: the near plane
+    (OpenGL 4.6 section 13.7) and the four planes of the guard band (:func:`guard_band_px`)."""
+    guard = max(guard_band_px(scene.subpixel_bits) / (0.5 * max(scene.width, scene.height)), 1.0)
+    return [cam.NEAR_PLANE, *cam.guard_band_planes(guard)]
 
 
 @dataclass
@@ -92,8 +107,7 @@ def _setup(scene: Scene, view: NDArray, proj: NDArray) -> tuple[list[_MeshData],
 
 
 def _clip(scene: Scene, clips: list[NDArray], passes: list[str]) -> _Primitives:
-    guard = GUARD_BAND_PX / (0.5 * max(scene.width, scene.height))
-    planes = [cam.NEAR_PLANE, *cam.guard_band_planes(guard)]
+    planes = clip_planes(scene)
     out_c, out_w, out_m, out_f = [], [], [], []
     clipped_any = False
     for m, (mesh, clip) in enumerate(zip(scene.meshes, clips, strict=True)):

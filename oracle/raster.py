@@ -27,6 +27,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 SUBPIXEL_BITS = 8
+#: Largest |fixed-point coordinate| for which the edge functions, products of two
+#: coordinate differences, are exact in int64 (differences <= 2^31, products <= 2^62).
+MAX_FIXED = 2**30
 
 # Vulkan 1.3, Table 43 "Standard sample locations", origin at the pixel's upper-left
 # corner with y down. Converted to y up by y -> 1 - y in sample_offsets().
@@ -131,6 +134,13 @@ def is_top_left(a: ArrayLike, b: ArrayLike) -> bool:
     return (dy == 0 and dx < 0) or dy < 0
 
 
+def _check_exact(v: NDArray[np.int64]) -> None:
+    if v.size and int(np.abs(v).max()) > MAX_FIXED:
+        raise ValueError(f"rasterize: fixed-point coordinates must be within +-2^30 (got {int(np.abs(v).max())}), "
+                         "else the int64 edge functions overflow; clip to a guard band first "
+                         "(oracle.pipeline.guard_band_px)")
+
+
 @dataclass(frozen=True)
 class Fragments:
     """Samples covered by one triangle.
@@ -171,6 +181,7 @@ def rasterize_fixed(
     vertices swapped so the fill rule is decided by geometry, not winding.
     """
     v = np.asarray(v, dtype=np.int64).reshape(3, 2)
+    _check_exact(v)
     area2 = int(edge_function(v[0], v[1], v[2]))
     if area2 == 0:
         return None
@@ -253,6 +264,7 @@ def rasterize_batch(
     both forms cover exactly the same samples with the same edge values.
     """
     v = np.asarray(v, dtype=np.int64).reshape(-1, 3, 2)
+    _check_exact(v)
     area = edge_function(v[:, 0], v[:, 1], v[:, 2])
     swapped = area < 0
     v = v.copy()

@@ -203,3 +203,31 @@ def test_batched_sample_depth_is_bit_identical_to_the_literal_form():
     for sel in (tri != 5, slice(None)):  # without and with the degenerate triangle
         lit = _sample_depth(np.stack([x[sel], y[sel]], -1), screen[tri[sel]], depth[tri[sel]])
         assert np.array_equal(_sample_depth_batch(screen, depth, tri[sel], x[sel], y[sel]), lit)
+
+
+@pytest.mark.parametrize("bits", [1, 8, 12, 16])
+def test_a_huge_triangle_covering_the_screen_covers_every_pixel_at_any_subpixel_precision(bits):
+    """Hard case: vertices ~1e6 px off screen. The guard band keeps the snapped coordinates
+    within the int64-exact range at every allowed precision (a fixed 2^20 px band drew
+    nothing from 12 subpixel bits on: the edge functions overflowed)."""
+    from oracle import pipeline as pl
+    from oracle.raster import MAX_FIXED
+
+    tri = S.Mesh("big", np.array([[-1e5, -1e5, -2.0], [1e5, -1e5, -2.0], [0.0, 1e5, -2.0]]), np.array([[0, 1, 2]]),
+                 S.Material(kind="unlit", color=[0.25, 0.5, 1.0]))
+    sc = S.Scene("big", W, H - 8, _cam(), (tri,), subpixel_bits=bits)
+    fr = pl.render(sc)
+    assert fr.aovs["mask"].min() == 1.0
+    assert np.all(fr.color == np.float32([0.25, 0.5, 1.0]))
+    # the band's reach (image half-size + guard) in fixed point stays inside the exact range
+    assert (0.5 * 8192 + pl.guard_band_px(bits)) * 2**bits <= MAX_FIXED
+
+
+def test_rasterizers_refuse_coordinates_beyond_the_exact_range():
+    from oracle.raster import MAX_FIXED, offsets_to_fixed, rasterize_batch, rasterize_fixed, sample_offsets
+
+    offs = offsets_to_fixed(sample_offsets("point"))
+    v = np.array([[0, 0], [MAX_FIXED + 1, 0], [0, 1 << 10]], dtype=np.int64)
+    for f in (lambda: rasterize_fixed(v, 8, 8, offs), lambda: rasterize_batch(v[None], 8, 8, offs)):
+        with pytest.raises(ValueError, match="guard band"):
+            f()
