@@ -341,6 +341,7 @@ def inside(tri_xy: ArrayLike, x: ArrayLike, y: ArrayLike, bits: int = SUBPIXEL_B
     Returns an int array (0 or 1) shaped like ``x``.
     """
     v = snap(np.asarray(tri_xy, dtype=np.float64).reshape(3, 2), bits)
+    _check_exact(v)
     area2 = int(edge_function(v[0], v[1], v[2]))
     xs = np.asarray(x, dtype=np.float64)
     out = np.zeros(np.broadcast(xs, np.asarray(y)).shape, dtype=np.int64)
@@ -349,6 +350,7 @@ def inside(tri_xy: ArrayLike, x: ArrayLike, y: ArrayLike, bits: int = SUBPIXEL_B
     if area2 < 0:
         v = v[[0, 2, 1]]
     p = snap(np.stack(np.broadcast_arrays(xs, np.asarray(y, dtype=np.float64)), -1), bits)
+    _check_exact(p)
     res = np.ones(out.shape, dtype=bool)
     for a, b in ((1, 2), (2, 0), (0, 1)):
         e = edge_function(v[a], v[b], p)
