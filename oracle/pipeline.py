@@ -302,8 +302,7 @@ def screen_barycentric(p: NDArray, tri: NDArray) -> NDArray:
     snapped vertices moved uv by up to 3 texels near a horizon).
     """
     a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-    area2 = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-    flat = area2 == 0.0
+    flat = _zero_area_in_float(a, b, c)
     if not flat.any():  # the usual case: no masked copies
         return np.stack(barycentric(p, a, b, c), axis=-1)
     out = np.full((len(p), 3), 1.0 / 3.0)  # zero-area in float, not once snapped: its centroid
@@ -311,6 +310,20 @@ def screen_barycentric(p: NDArray, tri: NDArray) -> NDArray:
     if ok.any():
         out[ok] = np.stack(barycentric(p[ok], a[ok], b[ok], c[ok]), axis=-1)
     return out
+
+
+def _zero_area_in_float(a: NDArray, b: NDArray, c: NDArray) -> NDArray[np.bool_]:
+    """Triangles (rows of a, b, c) that have zero area in float64 by any of the three ways
+    of writing it: the cross product at A, and the denominators of
+    :func:`oracle.interpolate.barycentric` (at B and at C). For a nearly collinear triangle
+    (non-degenerate once snapped, so it covers samples) one can round to 0 while another
+    does not; barycentric would then raise, so all three count, and such a triangle is
+    evaluated at its centroid."""
+    xa, ya, xb, yb, xc, yc = a[:, 0], a[:, 1], b[:, 0], b[:, 1], c[:, 0], c[:, 1]
+    area2 = (xb - xa) * (yc - ya) - (yb - ya) * (xc - xa)
+    den_a = -(xa - xb) * (yc - yb) + (ya - yb) * (xc - xb)
+    den_b = -(xb - xc) * (ya - yc) + (yb - yc) * (xa - xc)
+    return (area2 == 0.0) | (den_a == 0.0) | (den_b == 0.0)
 
 
 def _sample_depth(p: NDArray, tri: NDArray, d: NDArray) -> NDArray:
@@ -331,15 +344,19 @@ def _sample_depth_batch(screen: NDArray, depth: NDArray, tri: NDArray, x: NDArra
     """
     a, b, c = screen[:, 0], screen[:, 1], screen[:, 2]
     xa, ya, xb, yb, xc, yc = a[:, 0], a[:, 1], b[:, 0], b[:, 1], c[:, 0], c[:, 1]
-    den_a = -(xa - xb) * (yc - yb) + (ya - yb) * (xc - xb)
-    den_b = -(xb - xc) * (ya - yc) + (yb - yc) * (xa - xc)
-    if np.any(den_a[tri] == 0) or np.any(den_b[tri] == 0):  # zero area in float: the literal form's centroid
-        return _sample_depth(np.stack([x, y], axis=-1), screen[tri], depth[tri])
+    flat = _zero_area_in_float(a, b, c)
+    den_a = np.where(flat, 1.0, -(xa - xb) * (yc - yb) + (ya - yb) * (xc - xb))
+    den_b = np.where(flat, 1.0, -(xb - xc) * (ya - yc) + (yb - yc) * (xa - xc))
     k = np.stack([xb, yb, yc - yb, xc - xb, den_a, xc, yc, ya - yc, xa - xc, den_b,
                   depth[:, 0], depth[:, 1], depth[:, 2]], axis=-1)[tri]
     alpha = (-(x - k[:, 0]) * k[:, 2] + (y - k[:, 1]) * k[:, 3]) / k[:, 4]
     beta = (-(x - k[:, 5]) * k[:, 7] + (y - k[:, 6]) * k[:, 8]) / k[:, 9]
-    return alpha * k[:, 10] + beta * k[:, 11] + (1.0 - alpha - beta) * k[:, 12]
+    z = alpha * k[:, 10] + beta * k[:, 11] + (1.0 - alpha - beta) * k[:, 12]
+    f = flat[tri]
+    if f.any():  # the literal form's centroid, with its arithmetic
+        third = 1.0 / 3.0
+        z[f] = third * k[f, 10] + third * k[f, 11] + third * k[f, 12]
+    return z
 
 
 def _sample_xy(x: NDArray, y: NDArray, s: NDArray, offs: NDArray, bits: int) -> NDArray:

@@ -231,3 +231,31 @@ def test_rasterizers_refuse_coordinates_beyond_the_exact_range():
     for f in (lambda: rasterize_fixed(v, 8, 8, offs), lambda: rasterize_batch(v[None], 8, 8, offs)):
         with pytest.raises(ValueError, match="guard band"):
             f()
+
+
+NEARLY_COLLINEAR = [  # float64 (hex): zero area by one way of writing it, not by another; each covers a sample
+    ["0x1.8891da151c980p+6", "0x1.a246ccca48e48p+6", "-0x1.4efd6dbed1b5ap+6", "-0x1.2fb60aae757bcp+6",
+     "-0x1.2a128e99ee3ccp+6", "-0x1.0b138cb9ea43ep+6"],  # cross product at A is 0, at B is not
+    ["0x1.cb4f250e51742p+6", "0x1.990e98d256cf0p+7", "0x1.21157c3c88e58p+3", "0x1.08e27e8186928p+7",
+     "0x1.0b05cb73b9996p+5", "0x1.2a0f5c1065260p+7"],
+    ["0x1.03d0765336800p+2", "0x1.1f7e2d162f364p+7", "0x1.6b60e2b8d3d4ep+7", "-0x1.48b42b496256cp+5",
+     "0x1.5bb55b97b78b9p+6", "0x1.cc246286a9f0cp+5"],  # cross product at A is not 0, a denominator is
+]
+
+
+@pytest.mark.parametrize("hexes", NEARLY_COLLINEAR)
+def test_nearly_collinear_triangles_take_their_centroid_depth_in_both_z_buffers(hexes):
+    """Found by review: the batched depth tested a different zero-area expression than the
+    literal one, so a sliver that covers a sample got depth 3.8e14 (clipped away) in one and
+    0.5 in the other; with a zero barycentric denominator the literal form raised."""
+    from oracle.pipeline import zbuffer, zbuffer_literal
+    from oracle.raster import offsets_to_fixed, sample_offsets, snap
+
+    tri = np.array([float.fromhex(h) for h in hexes]).reshape(1, 3, 2)
+    d = np.array([[0.1, 0.5, 0.9]])
+    offs = offsets_to_fixed(sample_offsets("point"))
+    za, pa = zbuffer(snap(tri), tri, d, 256, 256, offs, 8)
+    zb, pb = zbuffer_literal(snap(tri), tri, d, 256, 256, offs, 8)
+    assert np.array_equal(za, zb) and np.array_equal(pa, pb)
+    assert (pa >= 0).sum() >= 1
+    assert np.allclose(za[pa >= 0], 0.5, rtol=0, atol=1e-15)  # the centroid's depth (0.1 + 0.5 + 0.9) / 3
