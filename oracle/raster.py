@@ -248,7 +248,7 @@ def rasterize_batch(
     offsets_fixed: NDArray[np.int64],
     bits: int = SUBPIXEL_BITS,
     top_left: bool = True,
-    chunk_samples: int = 1 << 20,
+    chunk_rows: int = 1 << 20,
 ) -> BatchFragments:
     """Rasterize T fixed-point triangles (T, 3, 2) together; same samples as the loop.
 
@@ -259,7 +259,7 @@ def rasterize_batch(
     so the x that pass ``e - bias >= 0`` form an interval whose end is one exact integer
     division; the row's covered span is the intersection of the three intervals and the
     bounding box, and only covered samples are generated. The edge values are then
-    evaluated at those samples, as the literal form does. ``chunk_samples`` bounds how
+    evaluated at those samples, as the literal form does. ``chunk_rows`` bounds how
     many rows are handled at once (memory). ``tests/oracle/test_raster.py`` checks that
     both forms cover exactly the same samples with the same edge values.
     """
@@ -279,9 +279,9 @@ def rasterize_batch(
     rows = (y1 - y0 + 1)[live] * n_s  # (triangle, pixel row, sample) rows per live triangle
     out: list[tuple[NDArray, ...]] = []
     start = 0
-    while start < len(live):  # chunks of whole triangles holding at most chunk_samples rows
+    while start < len(live):  # chunks of whole triangles holding at most chunk_rows rows
         ends = np.cumsum(rows[start:])
-        stop = start + max(1, int(np.searchsorted(ends, chunk_samples, side="right")))
+        stop = start + max(1, int(np.searchsorted(ends, chunk_rows, side="right")))
         out.append(_row_spans(v, live[start:stop], rows[start:stop], x0, x1, y0, offsets_fixed, bits, top_left))
         start = stop
     if not out:

@@ -165,7 +165,7 @@ def test_depth_test_less():
 def test_batched_rasterizer_equals_the_triangle_loop(tris, samples):
     offs = R.offsets_to_fixed(R.sample_offsets(samples))
     v = R.snap(np.array(tris, dtype=float).reshape(-1, 3, 2))
-    batch = R.rasterize_batch(v, 32, 32, offs, chunk_samples=512)  # small chunks: exercise chunking
+    batch = R.rasterize_batch(v, 32, 32, offs, chunk_rows=40)  # small chunks: exercise chunking
     got = sorted(zip(batch.tri.tolist(), batch.x.tolist(), batch.y.tolist(), batch.s.tolist(),
                      map(tuple, batch.e.tolist()), strict=True))
     want = []
@@ -269,3 +269,37 @@ def test_float32_edge_functions_misclassify_samples_near_an_edge():
         return hit
     assert np.array_equal(covered(np.float64), exact)
     assert (covered(np.float32) != exact).mean() > 0.2
+
+
+def _fragment_set(fr, t=None):
+    tri = fr.tri.tolist() if t is None else [t] * len(fr.x)
+    return set(zip(tri, fr.x.tolist(), fr.y.tolist(), fr.s.tolist(), map(tuple, fr.e.tolist()), strict=True))
+
+
+@pytest.mark.parametrize("bits", [1, 4, 8, 12, 16])
+@pytest.mark.parametrize("top_left", [True, False])
+def test_row_walk_equals_the_triangle_loop_at_every_precision(bits, top_left):
+    """The row walk's integer divisions with negative numerators, edges parallel to rows,
+    the fill rule and chunking, on adversarial triangles: sample-aligned vertices (edges
+    through sample points), slivers, off-screen ones and coordinates near the exact range."""
+    rng = np.random.default_rng(bits * 2 + top_left)
+    w, h = 40, 24
+    one = 1 << bits
+    tris = [rng.integers(-8 * one, 48 * one, (3, 2)) for _ in range(24)]  # anywhere, any fixed point
+    tris += [rng.integers(-4, 44, (3, 2)) * one + one // 2 for _ in range(12)]  # vertices on pixel centers
+    tris += [np.array([[0, 3 * one], [40 * one, 3 * one + k], [0, 3 * one + 2 * k]]) for k in (0, 1, 2, 7)]  # slivers
+    tris += [np.array([[-R.MAX_FIXED, -R.MAX_FIXED], [R.MAX_FIXED, 0], [0, R.MAX_FIXED]])]  # the exact range's edge
+    v = np.array(tris, dtype=np.int64)
+    for samples in ("point", "msaa4", "msaa16", "ssaa2", "ssaa4"):
+        try:
+            offs = R.offsets_to_fixed(R.sample_offsets(samples), bits)
+        except ValueError:  # the pattern needs more subpixel bits than this precision has
+            continue
+        batch = R.rasterize_batch(v, w, h, offs, bits, top_left, chunk_rows=64)
+        want = set()
+        for t in range(len(v)):
+            f = R.rasterize_fixed(v[t], w, h, offs, bits, top_left)
+            if f is not None:
+                want |= _fragment_set(f, t)
+        assert _fragment_set(batch) == want, samples
+        assert len(batch.x) == len(want)  # and no sample twice
