@@ -545,9 +545,12 @@ def _analytic(scene: Scene, screen: NDArray, prims: _Primitives, passes: list[st
     Exact for flat-colored (unlit, untextured) triangles that do not overlap on screen,
     which is what it is for (edges, fans, stars): ``color = sum_t a_t c_t + (1 - sum a_t) bg``
     with ``a_t`` the exact area of triangle t in the pixel. The area comes from
-    :func:`oracle.raster.analytic_coverage_fast` (closed form per pixel column, 20-40x faster),
-    which ``tests/oracle/test_raster.py`` holds equal to the literal polygon clipping of
-    :func:`oracle.raster.analytic_coverage` to 1e-12. Overlapping triangles would need
+    :func:`oracle.raster.analytic_coverage_fast` (closed form per pixel column; 20-40x faster
+    on the canonical scenes, docs/BENCHMARKS.md), which ``tests/oracle/test_raster.py``
+    holds equal to the literal polygon clipping of :func:`oracle.raster.analytic_coverage`
+    to 1e-12 for vertices within about 100 px of the image; both are float64 formulas whose
+    rounding grows with the coordinates (about 1e-10 apart, and from the exact area, at 1e6
+    px). Overlapping triangles would need
     hidden-surface removal inside each pixel; the oracle refuses them (sum of areas > 1)
     rather than approximate.
     """
