@@ -99,6 +99,14 @@ this machine; ``shared/notes/renderers.md`` has the first set):
   to 1.6e-4, depth 2.8e-4 relative on a cube. K must give grid centres exact in
   ``subpixel_bits`` (as the oracle requires: ssaa3 is refused).
 
+- Limits. Before the scene is built, ``_check_sizes`` compares every target and texture
+  with the context's GL_MAX_RENDERBUFFER_SIZE, GL_MAX_VIEWPORT_DIMS and
+  GL_MAX_TEXTURE_SIZE (16384 each on llvmpipe here): the forward framebuffer (``W K x
+  H K`` under ssaaK), the shadow texture and each map's viewport, the uploaded maps. A
+  scene beyond them is a ValueError naming the field and the limit, not a GL error
+  (or a viewport GL silently clamps). GL objects of the shadow pass are deleted even
+  when a GL call in it raises.
+
 What remains different, measured: llvmpipe snaps vertices to 8 subpixel bits for
 coverage but interpolates depth and attributes from the unsnapped float positions, so
 steep (near edge-on) triangles differ from the oracle by up to ~6e-4 relative in depth
@@ -523,13 +531,17 @@ def _renderer_class() -> type:
             for pname in (GL.GL_TEXTURE_MIN_FILTER, GL.GL_TEXTURE_MAG_FILTER):
                 GL.glTexParameteri(GL.GL_TEXTURE_2D, pname, GL.GL_NEAREST)
             GL.glBindTexture(GL.GL_TEXTURE_2D, 0)
-            rb = int(GL.glGenRenderbuffers(1))
-            GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, rb)
-            GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT32F, w, h)
-            fbo = int(GL.glGenFramebuffers(1))
-            vao = int(GL.glGenVertexArrays(1))
-            vbo = int(GL.glGenBuffers(1))
+            # 0 = not yet created; every name made inside the try is deleted by its finally,
+            # whichever GL call raises (the texture is render()'s to delete)
+            rb = fbo = vao = vbo = 0
             try:
+                rb = int(GL.glGenRenderbuffers(1))
+                GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, rb)
+                GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT32F, w, h)
+                GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, 0)
+                fbo = int(GL.glGenFramebuffers(1))
+                vao = int(GL.glGenVertexArrays(1))
+                vbo = int(GL.glGenBuffers(1))
                 GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, fbo)
                 GL.glFramebufferTexture2D(GL.GL_DRAW_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0,
                                           GL.GL_TEXTURE_2D, tex, 0)
@@ -572,10 +584,15 @@ def _renderer_class() -> type:
                 GL.glBindVertexArray(0)
                 GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
                 GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, 0)
-                GL.glDeleteBuffers(1, [vbo])
-                GL.glDeleteVertexArrays(1, [vao])
-                GL.glDeleteFramebuffers(1, [fbo])
-                GL.glDeleteRenderbuffers(1, [rb])
+                GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, 0)
+                if vbo:
+                    GL.glDeleteBuffers(1, [vbo])
+                if vao:
+                    GL.glDeleteVertexArrays(1, [vao])
+                if fbo:
+                    GL.glDeleteFramebuffers(1, [fbo])
+                if rb:
+                    GL.glDeleteRenderbuffers(1, [rb])
 
         def oracle_read_shadow_maps(self) -> np.ndarray:
             """The current shadow texture as (H, W, 2) float32, row 0 at the bottom (tests)."""
@@ -926,9 +943,12 @@ def _shared_offscreen(width: int, height: int):
 
 
 def _gl_texture_limits() -> dict[str, Any]:
-    """What the current context offers for textures (queried once per context):
+    """What the current context offers for textures and targets (queried once per context):
     ``anisotropic`` (an anisotropy extension, or GL 4.6), ``max_anisotropy``
-    (GL_MAX_TEXTURE_MAX_ANISOTROPY, 1 without it), ``max_lod_bias``."""
+    (GL_MAX_TEXTURE_MAX_ANISOTROPY, 1 without it), ``max_lod_bias``, and the sizes
+    ``_check_sizes`` compares against: ``max_texture_size`` (GL_MAX_TEXTURE_SIZE),
+    ``max_renderbuffer_size`` (GL_MAX_RENDERBUFFER_SIZE), ``max_viewport_dims``
+    (GL_MAX_VIEWPORT_DIMS, width and height)."""
     with _LOCK:
         if "limits" in _SHARED:
             return _SHARED["limits"]
@@ -949,6 +969,10 @@ def _gl_texture_limits() -> dict[str, Any]:
             "anisotropy_extension": found[0] if found else ("core GL 4.6" if aniso else "none"),
             "max_anisotropy": max_aniso,
             "max_lod_bias": float(np.asarray(GL.glGetFloatv(GL.GL_MAX_TEXTURE_LOD_BIAS)).ravel()[0]),
+            "max_texture_size": int(np.asarray(GL.glGetIntegerv(GL.GL_MAX_TEXTURE_SIZE)).ravel()[0]),
+            "max_renderbuffer_size": int(np.asarray(GL.glGetIntegerv(GL.GL_MAX_RENDERBUFFER_SIZE)).ravel()[0]),
+            "max_viewport_dims": tuple(int(v) for v in np.asarray(
+                GL.glGetIntegerv(GL.GL_MAX_VIEWPORT_DIMS)).ravel()[:2]),
         }
         _SHARED["limits"] = limits
         return limits
@@ -1063,6 +1087,61 @@ def _check_texture(mesh: Mesh, limits: dict[str, Any]) -> None:
     if abs(tex.lod_bias) > limits["max_lod_bias"]:
         raise ValueError(f"{where}: lod_bias {tex.lod_bias:g} is beyond this GL's "
                          f"MAX_TEXTURE_LOD_BIAS {limits['max_lod_bias']:g} (GL would clamp it)")
+
+
+def _check_sizes(scene: Scene, grid: int, samples: int, plan: dict[str, Any] | None,
+                 limits: dict[str, Any]) -> None:
+    """Refuse (ValueError, naming the scene field and the GL limit) a scene whose targets or
+    textures this GL cannot allocate, before anything is allocated.
+
+    GL 4.6 raises INVALID_VALUE for a renderbuffer beyond GL_MAX_RENDERBUFFER_SIZE
+    (9.2.4) and a texture beyond GL_MAX_TEXTURE_SIZE (8.5, multisample ones included,
+    8.8), and silently clamps a viewport to GL_MAX_VIEWPORT_DIMS (13.6.1), which would
+    draw into part of the image only. Checked: the forward framebuffer ``width x height``
+    times the ssaa grid ``K`` (ssaaK renders ``W K x H K``; single-sample color, eye depth and
+    depth are renderbuffers, ``msaa4``'s eye depth and depth multisample textures), the
+    shadow texture and its depth renderbuffer (``max shadow.size`` wide, the sum of the
+    shadowed lights' ``shadow.size`` tall, see ``_shadow_plan``) and each map's viewport
+    (``shadow.size`` square), and every uploaded image (``Material.texture`` level 0, the
+    AO, normal, bump and environment maps; a cube map's six faces stacked as 6 N rows).
+    """
+    vw, vh = limits["max_viewport_dims"]
+    rb, tx = limits["max_renderbuffer_size"], limits["max_texture_size"]
+    w, h = scene.width * grid, scene.height * grid
+    lim_w, lim_h = min(rb, vw), min(rb, vh)
+    names = f"GL_MAX_RENDERBUFFER_SIZE {rb}, GL_MAX_VIEWPORT_DIMS {vw}x{vh}"
+    if samples > 1:
+        lim_w, lim_h = min(lim_w, tx), min(lim_h, tx)
+        names += f", GL_MAX_TEXTURE_SIZE {tx} (multisample depth textures)"
+    if w > lim_w or h > lim_h:
+        size = (f"width x height {scene.width}x{scene.height} x the {scene.samples} grid {grid} = {w}x{h}"
+                if grid > 1 else f"width x height {w}x{h}")
+        raise ValueError(f"scene {scene.name!r}: {size} is beyond this GL's framebuffer limit "
+                         f"{lim_w}x{lim_h} ({names})")
+    if plan is not None:
+        for slot in plan["slots"]:
+            if slot["size"] > min(vw, vh):
+                raise ValueError(f"scene {scene.name!r}: light {slot['light']}: shadow.size {slot['size']} is "
+                                 f"beyond this GL's GL_MAX_VIEWPORT_DIMS {vw}x{vh}")
+        lim = min(tx, rb)
+        if plan["width"] > lim or plan["height"] > lim:
+            sizes = " + ".join(str(s["size"]) for s in plan["slots"])
+            raise ValueError(f"scene {scene.name!r}: the shadow maps (shadow.size {sizes}, one band of rows "
+                             f"each) need a {plan['width']}x{plan['height']} texture, beyond this GL's limit "
+                             f"{lim} (GL_MAX_TEXTURE_SIZE {tx}, GL_MAX_RENDERBUFFER_SIZE {rb})")
+    for mesh in scene.meshes:
+        m = mesh.material
+        images = [("texture", m.texture.image if m.texture is not None else None)]
+        images += [(k, getattr(m, k).image if getattr(m, k) is not None else None)
+                   for k in ("ao", "normal_map", "bump")]
+        if m.environment is not None:
+            img = m.environment.image
+            images.append(("environment", img.reshape(-1, *img.shape[2:]) if m.environment.kind == "cube"
+                           else img))
+        for field_name, img in images:
+            if img is not None and max(img.shape[0], img.shape[1]) > tx:
+                raise ValueError(f"mesh {mesh.name!r}: material.{field_name} is {img.shape[1]}x{img.shape[0]} "
+                                 f"texels (as uploaded), beyond this GL's GL_MAX_TEXTURE_SIZE {tx}")
 
 
 def _box_downsample(rgba: np.ndarray, eye: np.ndarray, depth: np.ndarray,
@@ -1334,9 +1413,6 @@ class PyrenderRenderer(Renderer):
         from pyrender.constants import RenderFlags
 
         w, h = scene.width * grid, scene.height * grid
-        t1 = time.perf_counter()
-        pscene = self._build(pyrender, scene, plan)
-        t2 = time.perf_counter()
         with _LOCK:
             try:
                 osr = _shared_offscreen(w, h)
@@ -1346,18 +1422,16 @@ class PyrenderRenderer(Renderer):
                 raise RendererUnavailable(
                     f"pyrender cannot create an OpenGL context ({type(e).__name__}: {e}); "
                     f"{INSTALL_HINT}") from e
-            if any(m.material.texture is not None for m in scene.meshes):
-                osr._platform.make_current()
-                limits = _gl_texture_limits()
-                for mesh in scene.meshes:
-                    _check_texture(mesh, limits)
-            if plan is not None:
-                osr._platform.make_current()
-                size = int(np.asarray(_gl().glGetIntegerv(_gl().GL_MAX_TEXTURE_SIZE)).ravel()[0])
-                if max(plan["width"], plan["height"]) > size:
-                    raise ValueError(
-                        f"scene {scene.name!r}: the shadow maps need a {plan['width']}x"
-                        f"{plan['height']} texture, beyond GL_MAX_TEXTURE_SIZE {size}")
+            osr._platform.make_current()
+            limits = _gl_texture_limits()
+            # before the scene is built or anything allocated: a too large target is a
+            # ValueError naming the field, not a GL error (or a clamped viewport) mid-render
+            _check_sizes(scene, grid, samples, plan, limits)
+            for mesh in scene.meshes:
+                _check_texture(mesh, limits)
+            t1 = time.perf_counter()
+            pscene = self._build(pyrender, scene, plan)
+            t2 = time.perf_counter()
             osr._renderer.oracle_samples = samples
             osr._renderer.oracle_snap = grid / float(1 << scene.subpixel_bits) if grid > 1 else 0.0
             rgba, eye, window_depth = osr.render(

@@ -947,8 +947,9 @@ def test_shadow_map_matches_the_oracle_where_nothing_is_within_bias(pyr, avail, 
 
 def test_outside_the_map_is_lit(pyr, avail):
     """oracle.shadow.shadow_map_visibility: points outside the light's frustum are lit (a
-    CLAMP_TO_BORDER map of depth 1). A small map extent (1.5) leaves most of the floor
-    outside; with the quad half outside too, the images still agree with the oracle."""
+    CLAMP_TO_BORDER map of depth 1). A small map extent (0.625: the map covers x, z in
+    [-0.625, 0.625] of the floor's [-3, 3]) leaves most of the floor outside; with part of the
+    quad (x in [-0.5, 0.75], z in [-0.25, 1]) outside too, the images still agree with the oracle."""
     require(*avail)
     sc = _shadow_test_scene("directional", "phong", 1)
     light = sc.lights[0]
@@ -1102,3 +1103,160 @@ def test_two_shadowed_lights_share_the_map_texture(pyr, avail):
         one = tuple(li if i == k else dataclasses.replace(li, shadow=None) for i, li in enumerate(sc.lights))
         g = pyr.render(dataclasses.replace(sc, lights=one))
         assert ((lit.color - g.color).max(axis=-1) > 0.02).sum() >= 100
+
+
+# ---------------------------------------------------------------- 9. GL limits and resources
+def _gl_int(name: str) -> list[int]:
+    """glGetIntegerv of the shared context, straight from PyOpenGL (not the adapter's cache)."""
+    from OpenGL import GL
+
+    prr._shared_offscreen(8, 8)._platform.make_current()
+    return [int(v) for v in np.asarray(GL.glGetIntegerv(getattr(GL, name))).ravel()]
+
+
+def _strip_scene(width: int, height: int, samples: str) -> Scene:
+    """An orthographic width x height image (1 world unit = 1 px) with an unlit triangle
+    over its left half, so that coverage along the hypotenuse is fractional under ssaa."""
+    tri = Mesh("tri", [[0.0, 0.0, 0.0], [width / 2, 0.0, 0.0], [0.0, float(height), 0.0]], [[0, 1, 2]],
+               Material(kind="unlit", color=[0.25, 0.5, 1.0]))
+    cam = Camera(eye=[width / 2, height / 2, 1.0], target=[width / 2, height / 2, 0.0], up=[0, 1, 0],
+                 kind="orthographic", ortho_height=float(height), near=0.5, far=2.0)
+    return Scene("strip", width, height, cam, (tri,), samples=samples)
+
+
+def _forbid_allocation(monkeypatch) -> None:
+    """Any framebuffer or shadow-pass allocation fails the test: the limits must be checked first."""
+    cls = prr._renderer_class()
+
+    def allocated(*args, **kwargs):
+        raise AssertionError("the adapter allocated GL targets for a scene beyond the GL's limits")
+
+    monkeypatch.setattr(cls, "_make_fbo", allocated)
+    monkeypatch.setattr(cls, "_oracle_shadow_pass", allocated)
+
+
+def test_ssaa_framebuffer_beyond_the_gl_limit_is_a_value_error(pyr, avail, monkeypatch):
+    """ssaaK renders W K x H K (section 8). GL 4.6 9.2.4 / 13.6.1: a renderbuffer beyond
+    GL_MAX_RENDERBUFFER_SIZE is INVALID_VALUE, a viewport beyond GL_MAX_VIEWPORT_DIMS is
+    clamped. One pixel wider than limit / 16 at ssaa16 is refused with a ValueError naming the
+    image size, the ssaa factor and the limit, before any target is allocated (measured here:
+    both limits 16384, so 1025 px x 16 = 16400). Exactly limit / 16 still renders, with the
+    oracle's coverage (0 px differ)."""
+    require(*avail)
+    limit = min(_gl_int("GL_MAX_RENDERBUFFER_SIZE")[0], *_gl_int("GL_MAX_VIEWPORT_DIMS"))
+    width = limit // 16 + 1
+    with monkeypatch.context() as m:
+        _forbid_allocation(m)
+        with pytest.raises(ValueError) as err:
+            pyr.render(_strip_scene(width, 1, "ssaa16"))
+    msg = str(err.value)
+    assert f"{width}x1" in msg and "ssaa16" in msg and f"{16 * width}x16" in msg
+    assert str(limit) in msg and "GL_MAX_RENDERBUFFER_SIZE" in msg
+    at = _strip_scene(limit // 16, 1, "ssaa16")
+    f = pyr.render(at)
+    o = oracle_render(at)
+    assert mask_diff(f, o) == 0
+    assert np.count_nonzero((f.aovs["mask"] > 0) & (f.aovs["mask"] < 1)) > 100
+
+
+def test_shadow_maps_beyond_the_gl_texture_limit_are_a_value_error(pyr, avail, monkeypatch):
+    """The shadow-mapped lights share one texture, a band of shadow.size rows each
+    (_shadow_plan): enough 8192^2 maps (shadow.size's maximum) to exceed GL_MAX_TEXTURE_SIZE
+    (GL 4.6 8.5: INVALID_VALUE) are refused, naming shadow.size and the limit, before the
+    shadow pass allocates anything (measured: limit 16384, 3 maps = 24576 rows)."""
+    require(*avail)
+    from oracle.scene import Shadow, SpotLight
+
+    limit = min(_gl_int("GL_MAX_TEXTURE_SIZE")[0], _gl_int("GL_MAX_RENDERBUFFER_SIZE")[0])
+    n = limit // 8192 + 1
+    require(n <= prr.MAX_SHADOW_MAPS, f"GL_MAX_TEXTURE_SIZE {limit} holds {prr.MAX_SHADOW_MAPS} 8192^2 maps")
+    light = SpotLight([0.0, 3.0, 0.0], [0.0, 0.0, 0.0], [1.0] * 3, shadow=Shadow(size=8192))
+    sc = dataclasses.replace(_strip_scene(8, 8, "point"), lights=(light,) * n)
+    with monkeypatch.context() as m:
+        _forbid_allocation(m)
+        with pytest.raises(ValueError) as err:
+            pyr.render(sc)
+    msg = str(err.value)
+    assert "shadow.size" in msg and str(limit) in msg and f"8192x{8192 * n}" in msg
+
+
+def test_check_sizes_against_each_gl_limit():
+    """_check_sizes against made-up limits, each clause of GL 4.6 in turn: the forward target
+    is bounded by GL_MAX_RENDERBUFFER_SIZE and GL_MAX_VIEWPORT_DIMS (per axis), msaa4's
+    multisample depth textures also by GL_MAX_TEXTURE_SIZE; a shadow map's viewport by
+    GL_MAX_VIEWPORT_DIMS; every uploaded image by GL_MAX_TEXTURE_SIZE (a cube map as 6 N rows)."""
+    from oracle.scene import EnvironmentMap, Shadow, SpotLight
+
+    limits = {"max_renderbuffer_size": 64, "max_texture_size": 56, "max_viewport_dims": (48, 40)}
+
+    def check(sc: Scene, grid: int = 1, samples: int = 1, **overrides) -> None:
+        prr._check_sizes(sc, grid, samples, prr._shadow_plan(sc), {**limits, **overrides})
+
+    check(_strip_scene(48, 40, "point"))
+    for w, h in ((49, 40), (48, 41)):
+        with pytest.raises(ValueError, match="GL_MAX_VIEWPORT_DIMS 48x40"):
+            check(_strip_scene(w, h, "point"))
+    check(_strip_scene(12, 10, "ssaa4"), grid=4)
+    with pytest.raises(ValueError, match=r"13x10 x the ssaa4 grid 4 = 52x40"):
+        check(_strip_scene(13, 10, "ssaa4"), grid=4)
+    check(_strip_scene(32, 32, "msaa4"), samples=4, max_texture_size=32)
+    check(_strip_scene(33, 8, "point"), max_texture_size=32)  # renderbuffers only
+    with pytest.raises(ValueError, match="GL_MAX_TEXTURE_SIZE 32"):
+        check(_strip_scene(33, 8, "msaa4"), samples=4, max_texture_size=32)
+    check(_strip_scene(8, 8, "point"), max_renderbuffer_size=8)
+    with pytest.raises(ValueError, match="GL_MAX_RENDERBUFFER_SIZE 8"):
+        check(_strip_scene(8, 9, "point"), max_renderbuffer_size=8)
+    spot = SpotLight([0.0, 3.0, 0.0], [0.0, 0.0, 0.0], [1.0] * 3, shadow=Shadow(size=40))
+    check(dataclasses.replace(_strip_scene(8, 8, "point"), lights=(spot,)))
+    big = dataclasses.replace(spot, shadow=Shadow(size=41))
+    with pytest.raises(ValueError, match="shadow.size 41 is beyond this GL's GL_MAX_VIEWPORT_DIMS"):
+        check(dataclasses.replace(_strip_scene(8, 8, "point"), lights=(big,)))
+    with pytest.raises(ValueError, match=r"shadow.size 40 \+ 40.*40x80 texture.*limit 56"):
+        check(dataclasses.replace(_strip_scene(8, 8, "point"), lights=(spot, spot)))
+    base = _strip_scene(8, 8, "point")
+    tri = base.meshes[0]
+    tex = Texture("t", np.zeros((4, 33, 3)))
+    with pytest.raises(ValueError, match="material.texture is 33x4"):
+        check(dataclasses.replace(base, meshes=(dataclasses.replace(
+            tri, material=dataclasses.replace(tri.material, texture=tex), uvs=np.zeros((3, 2))),)),
+              max_texture_size=32)
+    cube_env = EnvironmentMap("c", "cube", np.zeros((6, 6, 6, 3)))  # 36 rows as uploaded
+    with pytest.raises(ValueError, match="material.environment is 6x36"):
+        check(dataclasses.replace(base, meshes=(dataclasses.replace(
+            tri, material=dataclasses.replace(tri.material, environment=cube_env)),)), max_texture_size=32)
+
+
+def test_shadow_pass_deletes_its_objects_when_a_gl_call_fails(pyr, avail, monkeypatch):
+    """A GL error in the shadow pass (here: glRenderbufferStorage raising, as PyOpenGL does on
+    GL_OUT_OF_MEMORY) propagates, and every name the pass generated is deleted again:
+    glIsRenderbuffer / glIsFramebuffer / glIsVertexArray / glIsBuffer are false for all of them
+    (GL 4.6: a deleted name is no longer an object), and the next render works."""
+    require(*avail)
+    from OpenGL import GL
+
+    sc = _shadow_test_scene("spot", "phong", 1, size=16)
+    made: dict[str, list[int]] = {}
+    for gen in ("glGenRenderbuffers", "glGenFramebuffers", "glGenVertexArrays", "glGenBuffers"):
+        original = getattr(GL, gen)
+
+        def record(n, *args, _original=original, _gen=gen):
+            name = _original(n, *args)
+            made.setdefault(_gen, []).append(int(name))
+            return name
+
+        monkeypatch.setattr(GL, gen, record)
+
+    def fail(*args):
+        raise GL.GLError(err=GL.GL_OUT_OF_MEMORY, result=None, cArguments=args, description=b"out of memory")
+
+    monkeypatch.setattr(GL, "glRenderbufferStorage", fail)
+    with pytest.raises(GL.GLError):
+        pyr.render(sc)
+    monkeypatch.undo()
+    assert made.get("glGenRenderbuffers"), "the shadow pass generated its depth renderbuffer"
+    is_object = {"glGenRenderbuffers": GL.glIsRenderbuffer, "glGenFramebuffers": GL.glIsFramebuffer,
+                 "glGenVertexArrays": GL.glIsVertexArray, "glGenBuffers": GL.glIsBuffer}
+    for gen, names in made.items():
+        assert not any(is_object[gen](name) for name in names), (gen, names)
+    f, o = pyr.render(sc), oracle_render(sc)
+    assert mask_diff(f, o) == 0
