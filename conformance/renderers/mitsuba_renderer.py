@@ -51,12 +51,15 @@ Dr.Jit 1.5.0, see ``tests/conformance/test_mitsuba.py``):
   Phong shading = Mitsuba's interpolated vertex normals; flat shading = no vertex normals
   (Mitsuba's face normal). For orthographic cameras the BSDF takes v towards the eye
   point (``viewer``), as the oracle does, not the ray's constant reverse direction.
-  Gouraud shading (seed "Gouraud"): the adapter lights each
-  vertex with its own code of the seed's formula (:func:`gouraud_colors`, float64, the
-  oracle's world normals) and the mesh is an area emitter whose radiance is that
-  ``mesh_attribute``, interpolated by Mitsuba's barycentrics (perspective-correct, as the
-  oracle's); ambient is in the vertex colors (the black BSDF reports ka = 0). Not with
-  shadowed lights (visibility at the vertices is not traced: raises).
+  Gouraud shading (seed "Gouraud"): the lighting is the adapter's own per-vertex code,
+  not Mitsuba's: :func:`gouraud_colors` evaluates the seed's formula at each vertex
+  (float64, the oracle's world normals, every light kind and the specular gate; tested
+  against hand-computed closed forms), and Mitsuba only interpolates: the mesh is an area
+  emitter whose radiance is that ``mesh_attribute``, interpolated by Mitsuba's barycentrics
+  (perspective-correct, as the oracle's); ambient is in the vertex colors (the black BSDF
+  reports ka = 0). So for Gouraud scenes a Mitsuba match checks interpolation and coverage,
+  not an independent lighting implementation. Not with shadowed lights (visibility at the
+  vertices is not traced: raises).
 * Detail maps (phong meshes; the oracle filters them bilinearly on level 0, so do the
   bitmaps, whatever the texture's filters): an AO map multiplies the reported ka (``ka Ia
   AO``); a normal map or a height map (bump) replaces the BSDF's shading normal at the hit's
@@ -739,11 +742,12 @@ class MitsubaRenderer(Renderer):
     ``unshadowed`` (a Python integrator: no shadow rays, as a rasterizer; not in scalar
     variants, where Python integrators crash) or ``direct`` (Mitsuba's own, with shadow
     rays: tessellated spheres self-shadow near the terminator). With ``direct``,
-    ``availability()`` drops ``envmap.latlong`` from the instance's capabilities (its
-    reflection lookup lives in the Python integrator) and ``msaa`` (the pixel-center
-    evaluation lives there too). Not claimed: ``shadow_map`` (a ray tracer has none),
-    ``top_left_rule`` (no ties on shared edges to break), ``envmap.cube`` (no cube
-    texture), ``solid_texture`` (not implemented; it raises), ``analytic`` coverage.
+    ``availability()`` drops ``UNSHADOWED_CAPABILITIES`` from the instance's capabilities:
+    ``envmap.latlong`` and ``envmap.sphere`` (their reflection lookups live in the Python
+    integrator) and ``msaa`` (the pixel-center evaluation lives there too). Not claimed:
+    ``shadow_map`` (a ray tracer has none), ``top_left_rule`` (no ties on shared edges to
+    break), ``envmap.cube`` (no cube texture), ``solid_texture`` (not implemented; it
+    raises), ``analytic`` coverage.
     """
 
     name = "mitsuba"

@@ -1114,22 +1114,89 @@ def test_antialiased_scenes_match_the_oracle(available: MitsubaRenderer, name: s
         assert depth_rel_err(f, g) < 1e-5
 
 
-def test_gouraud_vertex_colors_are_the_closed_form_blinn_phong() -> None:
-    """:func:`mr.gouraud_colors` at three vertices, against the seed's formula by hand: eye
-    (0, 0, 5), light 4 at (0, 0, 2), so E = 1 at the origin; normal (0, 0, 1): n.l = n.h = 1;
-    normal (1, 0, 1)/sqrt 2: n.l = n.h = 1/sqrt 2; normal (-1, 0, 0): back-lit, 0 (no gate
-    needed: both terms clamp at 0)."""
-    cam = Camera(eye=[0.0, 0.0, 5.0], target=[0.0, 0.0, 0.0], up=[0.0, 1.0, 0.0])
-    mat = Material(kind="blinn_phong", ka=0.1, kd=[0.5, 0.4, 0.3], ks=0.25, shininess=10.0, shading="gouraud")
-    scene = Scene("g", 4, 4, cam, (), lights=(PointLight([0.0, 0.0, 2.0], [4.0] * 3),), ambient=[2.0] * 3)
-    pos = np.zeros((3, 3))
-    n = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [-1.0, 0.0, 0.0]])
+#: Gouraud vertex cases, each lit by hand (seed "L = L_a + L_d + L_s" with ka = 0.1, Ia = 2, so
+#: L_a = 0.2): (lights, eye, shininess, specular_gate, vertex positions, unit normals, expected
+#: colors). KD and KS_G are the material's kd and ks.
+KD = np.array([0.5, 0.4, 0.3])
+KS_G = 0.25
+_R5 = 1.0 / math.sqrt(5.0)
+GOURAUD_CASES = {
+    # light 4 at (0, 0, 2), eye (0, 0, 5): E = 1 at the origin, l = v = h = +z. Normal +z: n.l = n.h = 1;
+    # (1, 0, 1)/sqrt 2: both 1/sqrt 2; -x: back-lit, both terms clamp at 0.
+    "point": ((PointLight([0.0, 0.0, 2.0], [4.0] * 3),), [0.0, 0.0, 5.0], 10.0, False,
+              [[0.0, 0.0, 0.0]] * 3, [[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [-1.0, 0.0, 0.0]],
+              [0.2 + KD + KS_G, 0.2 + KD / math.sqrt(2.0) + KS_G * 2.0**-5, [0.2] * 3]),
+    # spot 4 at (0, 0, 2) aimed at the origin, cutoff 0.7 rad (cos 0.7648). Vertex (1.5, 0, 0): l =
+    # (-0.6, 0, 0.8), -l.axis = 0.8 >= cos: inside, E = 4 / 2.5^2 = 0.64; the eye (-1.5, 0, 4) is on
+    # the ray through the light, so v = l = h: normal +z has n.l = n.h = 0.8, normal l has 1. Vertex
+    # (2, 0, 0): -l.axis = 1/sqrt 2 < cos: outside, E = 0 although n.l > 0 (the hard cone).
+    "spot_inside_and_outside": (
+        (SpotLight([0.0, 0.0, 2.0], [0.0, 0.0, 0.0], [4.0] * 3, cutoff=0.7),), [-1.5, 0.0, 4.0], 10.0, False,
+        [[1.5, 0.0, 0.0], [1.5, 0.0, 0.0], [2.0, 0.0, 0.0]], [[0.0, 0.0, 1.0], [-0.6, 0.0, 0.8], [0.0, 0.0, 1.0]],
+        [0.2 + 0.64 * 0.8 * KD + 0.64 * KS_G * 0.8**10, 0.2 + 0.64 * KD + 0.64 * KS_G, [0.2] * 3]),
+    # directional, irradiance 2 along (-3, 0, -4)/5: l = (0.6, 0, 0.8) everywhere, no falloff. The eye
+    # (3, 0, 4) sees the origin and (-3, 0, -4) (twice as far) along v = l = h: normal +z gives the
+    # same n.l = n.h = 0.8 at both; normal l gives 1; normal (-0.8, 0, 0.6), perpendicular to l, 0.
+    "directional": (
+        (DirectionalLight([-3.0, 0.0, -4.0], [2.0] * 3),), [3.0, 0.0, 4.0], 10.0, False,
+        [[0.0, 0.0, 0.0], [-3.0, 0.0, -4.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]],
+        [[0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [0.6, 0.0, 0.8], [-0.8, 0.0, 0.6]],
+        [0.2 + 2 * 0.8 * KD + 2 * KS_G * 0.8**10] * 2 + [0.2 + 2 * KD + 2 * KS_G, [0.2] * 3]),
+    # light 25 at (4, 0, -3) (l = (0.8, 0, -0.6), E = 1), eye (0, 0, 5) (v = +z), p = 2:
+    # h = (2, 0, 1)/sqrt 5. Normal +z: n.l = -0.6 < 0 but n.h = 1/sqrt 5, so ungated the specular
+    # term ks / 5 remains; normal (0.8, 0, 0.6): n.l = 0.28, n.h = 2.2/sqrt 5, lit either way.
+    "specular_ungated": (
+        (PointLight([4.0, 0.0, -3.0], [25.0] * 3),), [0.0, 0.0, 5.0], 2.0, False,
+        [[0.0, 0.0, 0.0]] * 2, [[0.0, 0.0, 1.0], [0.8, 0.0, 0.6]],
+        [0.2 + KS_G / 5.0 + 0 * KD, 0.2 + 0.28 * KD + KS_G * (2.2 * _R5) ** 2]),
+    # the same with specular_gate: the back-lit vertex (n.l <= 0) loses its specular term
+    "specular_gated": (
+        (PointLight([4.0, 0.0, -3.0], [25.0] * 3),), [0.0, 0.0, 5.0], 2.0, True,
+        [[0.0, 0.0, 0.0]] * 2, [[0.0, 0.0, 1.0], [0.8, 0.0, 0.6]],
+        [[0.2] * 3, 0.2 + 0.28 * KD + KS_G * (2.2 * _R5) ** 2]),
+    # light 4 at (0, 0, -2), eye (0, 0, 5): l = -z = -v, so v + l = 0 and there is no h: no specular
+    # term. Normal -z faces the light (n.l = 1: diffuse only); normal +z is back-lit (ambient only).
+    # (v + l is exactly 0 here, so the result is finite and 0 whatever guards the normalization.)
+    "v_plus_l_zero": (
+        (PointLight([0.0, 0.0, -2.0], [4.0] * 3),), [0.0, 0.0, 5.0], 10.0, False,
+        [[0.0, 0.0, 0.0]] * 2, [[0.0, 0.0, -1.0], [0.0, 0.0, 1.0]],
+        [0.2 + KD, [0.2] * 3]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(GOURAUD_CASES))
+def test_gouraud_vertex_colors_are_the_closed_form_blinn_phong(case: str) -> None:
+    """:func:`mr.gouraud_colors` (the adapter's own per-vertex lighting: Mitsuba only
+    interpolates its output) against the seed's formula evaluated by hand for point, spot
+    (inside and outside the hard cone), directional lights, the specular gate and v + l = 0;
+    each case's geometry is in ``GOURAUD_CASES``."""
+    lights, eye, shininess, gate, pos, normals, expect = GOURAUD_CASES[case]
+    cam = Camera(eye=eye, target=[0.0, 0.0, 0.0], up=[0.0, 1.0, 0.0])
+    mat = Material(kind="blinn_phong", ka=0.1, kd=KD, ks=KS_G, shininess=shininess, shading="gouraud",
+                   specular_gate=gate)
+    scene = Scene("g", 4, 4, cam, (), lights=lights, ambient=[2.0] * 3)
+    n = np.array(normals, dtype=np.float64)
     n /= np.linalg.norm(n, axis=1, keepdims=True)
-    got = mr.gouraud_colors(scene, mat, pos, n)
-    c = 1.0 / math.sqrt(2.0)
-    kd = np.array([0.5, 0.4, 0.3])
-    expect = np.array([0.2 + kd + 0.25, 0.2 + kd * c + 0.25 * c**10, [0.2] * 3])
-    assert np.allclose(got, expect, atol=1e-12)
+    got = mr.gouraud_colors(scene, mat, np.array(pos, dtype=np.float64), n)
+    expect = np.array([np.broadcast_to(e, (3,)) for e in expect])
+    assert np.allclose(got, expect, rtol=0, atol=1e-12), got - expect
+
+
+def test_gouraud_spot_cone_and_two_lights_sum() -> None:
+    """Two lights add (the seed's sum over lights), and the spot's cone is a hard step in
+    -l.axis: the spot of the spot case plus the directional light of the directional case, at
+    vertices on the x axis from inside the cone (x = 1.5: -l.axis = 0.8) to outside (x = 2, 3).
+    Expected: the directional term alone outside, both terms inside (by hand, n = +z, eye far
+    up +z so that only diffuse terms are compared: ks = 0)."""
+    mat = Material(kind="blinn_phong", ka=0.1, kd=KD, ks=0.0, shininess=10.0, shading="gouraud")
+    lights = (SpotLight([0.0, 0.0, 2.0], [0.0, 0.0, 0.0], [4.0] * 3, cutoff=0.7),
+              DirectionalLight([-3.0, 0.0, -4.0], [2.0] * 3))
+    scene = Scene("g", 4, 4, Camera(eye=[0.0, 0.0, 50.0], target=[0.0, 0.0, 0.0], up=[0.0, 1.0, 0.0]), (),
+                  lights=lights, ambient=[2.0] * 3)
+    pos = np.array([[1.5, 0.0, 0.0], [2.0, 0.0, 0.0], [3.0, 0.0, 0.0]])
+    got = mr.gouraud_colors(scene, mat, pos, np.tile([0.0, 0.0, 1.0], (3, 1)))
+    directional = 0.2 + 2 * 0.8 * KD
+    assert np.allclose(got, [directional + 0.64 * 0.8 * KD, directional, directional], rtol=0, atol=1e-12)
 
 
 def test_gouraud_interpolates_vertex_colors_with_mitsubas_barycentrics(available: MitsubaRenderer) -> None:
