@@ -49,18 +49,22 @@ Ladders (each scene is changed programmatically with ``dataclasses.replace``; no
     which oversteps: hard case 16). Scored by misclassified pixels (hit mask) and, in a
     ``<family>_depth`` twin plot, the mean absolute eye-depth error over pixels both hit,
     against :func:`implicit_reference`: a certified ray march of the field that uses
-    neither the tracer nor a mesh (tested against closed-form ray-sphere and ray-torus).
-    Time: the trace alone, in this process.
+    neither the tracer nor a mesh (tested against closed-form ray-sphere and ray-torus);
+    depth is scored only on pixels whose reference first hit is certified to
+    :data:`REFERENCE_DEPTH_TOL`. Time: the trace alone, in this process.
 ``marching_cubes``
     the same scenes meshed by :func:`oracle.implicit.marching_cubes` at 8..256 points per
     axis and rendered by each renderer, scored like sphere tracing against the same
     reference; time = meshing (this process) + render (worker), summed run by run.
 ``precision`` (raster)
     on the hard cases slivers_point, far_from_origin, fan_shared_edges,
-    z_fighting_near_far and sphere_blinn_phong: the oracle's fixed-point raster against
+    z_fighting_near_far and sphere_blinn_phong: the oracle's raster (snapped fixed-point
+    coverage, depth on the exact triangle, as :func:`oracle.pipeline.render`) against
     float64 and float32 pipelines (transforms, :func:`oracle.raster.rasterize_float` edge
     functions with the top-left or the inclusive rule, barycentric depth interpolation,
-    z-buffer), scored by pixels whose visible triangle differs (:func:`raster_precision_points`).
+    z-buffer), scored by pixels whose visible triangle differs, split into those the depth
+    test decided (float depth rounding) and those coverage decided (snapping, the edge
+    rule, float edges and transforms; :func:`raster_precision_points`).
 
 Timing: every renderer runs in its own worker process (:class:`conformance.runner.Worker`,
 one renderer per process, as pyrender needs); a point is one warm-up render (shader and
@@ -82,7 +86,7 @@ import re
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -580,6 +584,14 @@ MC_RESOLUTIONS = (8, 16, 32, 64, 128, 256)
 #: Sample spacing (scene units) of the reference's ray march and its refinement factor.
 REFERENCE_DT = 0.01
 REFERENCE_SUB = 32
+#: Lipschitz steps :func:`implicit_reference` takes to certify a hit (or a miss) the samples
+#: alone cannot (each shrinks the distance to the root by 1 - |f'| / L along the ray: slow
+#: on the algebraic fields, whose bound L is 3-9x their gradient at the surface; measured on
+#: the torus, 512 steps leave 1,135 hits uncertified to 1e-9, 4096 leave 18, for +1.4 s), and
+#: the certified bound on the first hit ``t - lower`` below which a ray's depth is scored
+#: (1e-9: 1/1000 of the smallest sphere-tracing eps on the ladder).
+REFERENCE_STEPS = 4096
+REFERENCE_DEPTH_TOL = 1e-9
 
 _SDF_NAMES = ("sphere", "box", "round_box", "torus", "plane", "capsule", "union", "intersection", "difference",
               "smooth_union", "smooth_intersection", "smooth_difference")
@@ -657,21 +669,59 @@ def pixel_rays(scene: Scene) -> tuple[NDArray, NDArray, NDArray]:
     return np.asarray(c.eye, dtype=np.float64), d, d @ gaze
 
 
+class ImplicitHits(NamedTuple):
+    """What :func:`implicit_reference` certifies per ray.
+
+    ``t``: the reported first hit (inf: none found). ``lower``: the ray is certified free
+    of roots on ``[t0, lower)`` (t0 = the box entry): for a hit, ``lower <= first root <=
+    t``; for a miss, inf when the miss is certified, else the first point the reference
+    could not certify (the ray may or may not hit beyond it)."""
+
+    t: NDArray[np.float64]
+    lower: NDArray[np.float64]
+
+    @property
+    def uncertain_miss(self) -> NDArray[np.bool_]:
+        """Rays reported as misses that may hit: their hit / miss state is not certified."""
+        return ~np.isfinite(self.t) & np.isfinite(self.lower)
+
+    @property
+    def uncertain(self) -> int:
+        """How many rays' hit / miss state is not certified (the misclassification floor)."""
+        return int(np.count_nonzero(self.uncertain_miss))
+
+    @property
+    def width(self) -> NDArray[np.float64]:
+        """``t - lower`` for hits, the certified bound on the first-hit error (0 for misses)."""
+        hit = np.isfinite(self.t)
+        return np.where(hit, self.t - np.where(hit, self.lower, 0.0), 0.0)
+
+
 def implicit_reference(f: Callable[[NDArray], NDArray], origin: NDArray, dirs: NDArray, bounds: NDArray,
                        lipschitz: float, dt: float = REFERENCE_DT, sub: int = REFERENCE_SUB,
-                       iters: int = 60, chunk: int = 2048) -> tuple[NDArray, int]:
+                       iters: int = 60, steps: int = REFERENCE_STEPS, chunk: int = 2048) -> ImplicitHits:
     """First hit ``t`` of each ray (inf for a miss) with ``f = 0`` inside ``bounds``, by a
-    certified march independent of sphere tracing; returns ``(t, uncertain rays)``.
+    march independent of sphere tracing, and how far each answer is certified
+    (:class:`ImplicitHits`).
 
     The ray's segment inside the box (slab test) is sampled every ``dt``. With
     ``|grad f| <= L`` the field on an interval ``[a, a + dt]`` is at least ``(f(a) +
     f(a + dt) - L dt) / 2``, so only intervals with ``f(a) + f(a + dt) <= L dt`` (or a sign
-    change) can hold a root. Each such interval, first to last, is resampled ``sub`` times
-    finer; the first sample with ``f <= 0`` brackets the hit, refined by ``iters``
-    bisections (to float64 rounding). A ray whose fine samples still allow a root without
-    showing one (a dip below the surface of less than ``L dt / (2 sub)`` in f) is counted as
-    uncertain: the reference cannot classify it, and that count is the misclassification
-    floor.
+    change) can hold a root; the others are certified root-free. Each candidate, first to
+    last, is resampled ``sub`` times finer, and the same bound certifies fine
+    sub-intervals; the first sample with ``f <= 0`` brackets a hit ``t``, refined by
+    ``iters`` bisections (to float64 rounding). A root can still hide in the uncertified
+    sub-intervals before the bracket (a dip below the surface of less than ``L dt / (2
+    sub)`` in f, as a ray grazing one surface before it crosses another) or inside the
+    bracket itself. So from the first point not certified root-free (the first uncertified
+    sub-interval before the bracket, else the bracket's start) the reference takes up to
+    ``steps`` Lipschitz steps ``s <- s + f(s) / L`` (Hart 1996, section 3: within ``f(s) /
+    L`` of ``s`` the field cannot reach 0), which never pass the first root: ``lower <=
+    first root <= t``. A step landing on ``f <= 0`` has found the first root itself (``t
+    <- s``). A ray without a hit whose steps stop before the box exit has an uncertain
+    hit / miss state: :attr:`ImplicitHits.uncertain` is the misclassification floor, and
+    callers score depth only where ``t - lower`` is small (:data:`REFERENCE_DEPTH_TOL`).
+    These steps bound the answer; the answer itself is the bracketed, bisected sample.
     """
     o = np.asarray(origin, dtype=np.float64).reshape(1, 3)
     d = np.asarray(dirs, dtype=np.float64)
@@ -681,8 +731,9 @@ def implicit_reference(f: Callable[[NDArray], NDArray], origin: NDArray, dirs: N
     t0 = np.maximum(np.nanmax(np.minimum(ta, tb), axis=1), 0.0)
     t1 = np.nanmin(np.maximum(ta, tb), axis=1)
     t_hit = np.full(len(d), np.inf)
-    uncertain = 0
+    lower = np.full(len(d), np.inf)
     live = np.nonzero(t1 > t0)[0]
+    fine_dt = dt / sub
     for s in range(0, len(live), chunk):
         rows = live[s:s + chunk]
         n_s = int(np.ceil((t1[rows] - t0[rows]).max() / dt)) + 2
@@ -690,9 +741,9 @@ def implicit_reference(f: Callable[[NDArray], NDArray], origin: NDArray, dirs: N
         vals = np.asarray(f(o[:, None, :] + ts[..., None] * d[rows, None, :]), dtype=np.float64)
         ok = ts[:, :-1] <= t1[rows, None]
         pend = ok & ((vals[:, 1:] <= 0) | (vals[:, :-1] <= 0) | (vals[:, :-1] + vals[:, 1:] <= lipschitz * dt))
-        doubt = np.zeros(len(rows), bool)
+        doubt = np.full(len(rows), np.inf)  # where certification first fails, per ray of the chunk
+        bracket = np.full(len(rows), np.inf)  # the bracket's start, for hits
         act = np.nonzero(pend.any(axis=1))[0]
-        fine_dt = dt / sub
         while act.size:
             k = np.argmax(pend[act], axis=1)
             a = ts[act, k]
@@ -701,60 +752,108 @@ def implicit_reference(f: Callable[[NDArray], NDArray], origin: NDArray, dirs: N
             neg = fv <= 0
             found = neg.any(axis=1)
             j = np.argmax(neg, axis=1)
+            # uncertified fine sub-intervals: before the bracket [j - 1, j] (all, without a hit)
+            lim = np.where(found, j - 1, sub)
+            unres = (fv[:, :-1] + fv[:, 1:] <= lipschitz * fine_dt) & (np.arange(sub)[None, :] < lim[:, None])
+            has = unres.any(axis=1)
+            first = ft[np.arange(len(act)), np.argmax(unres, axis=1)]
+            doubt[act[has]] = np.minimum(doubt[act[has]], first[has])
             fr = np.nonzero(found)[0]
             at0 = fr[j[fr] == 0]
             t_hit[rows[act[at0]]] = ft[at0, 0]
+            bracket[act[at0]] = ft[at0, 0]
             br = fr[j[fr] > 0]
             lo, hi = ft[br, j[br] - 1], ft[br, j[br]]
+            bracket[act[br]] = lo
             dd = d[rows[act[br]]]
             for _ in range(iters):  # bisection on every bracket at once
                 mid = 0.5 * (lo + hi)
                 inside = np.asarray(f(o + mid[:, None] * dd), dtype=np.float64) <= 0
                 hi, lo = np.where(inside, mid, hi), np.where(inside, lo, mid)
             t_hit[rows[act[br]]] = hi
-            miss = ~found
-            doubt[act[miss]] |= np.any(fv[miss, :-1] + fv[miss, 1:] <= lipschitz * fine_dt, axis=1)
             pend[act, k] = False
-            act = act[miss]
+            act = act[~found]
             act = act[pend[act].any(axis=1)]
-        uncertain += int(np.count_nonzero(doubt & ~np.isfinite(t_hit[rows])))
-    return t_hit, uncertain
+        th = t_hit[rows]
+        hit = np.isfinite(th)
+        lb = np.minimum(doubt, bracket)  # inf: a miss certified by the samples alone
+        cap = np.where(hit, th, t1[rows])
+        lb = np.minimum(lb, cap)
+        todo = np.nonzero(np.isfinite(lb) & (lb < cap))[0]
+        # (1 - 2^-40): the step's own rounding must not carry it past the root
+        shrink = 1.0 - 2.0 ** -40
+        for _ in range(steps):
+            if not todo.size:
+                break
+            fl = np.asarray(f(o + lb[todo, None] * d[rows[todo]]), dtype=np.float64)
+            root = fl <= 0  # s is on or past a root, and no root lies before s: the first root
+            th[todo[root]] = lb[todo[root]]
+            cap[todo[root]] = lb[todo[root]]
+            nxt = np.minimum(lb[todo] + np.maximum(fl, 0.0) / lipschitz * shrink, cap[todo])
+            moved = nxt > lb[todo]
+            lb[todo] = nxt
+            todo = todo[~root & moved & (lb[todo] < cap[todo])]
+        hit = np.isfinite(th)
+        t_hit[rows] = th
+        # a miss whose steps reached the box exit is certified; 1 ulp of cap counts as reached
+        done = ~hit & (lb >= cap - 2 * np.spacing(np.abs(cap)))
+        lower[rows] = np.where(done | ~np.isfinite(lb), np.inf, lb)
+    return ImplicitHits(t_hit, lower)
 
 
 class ImplicitReference:
     """Hit mask and eye depth of a scene's implicit surface at the pixel centers, from
     :func:`implicit_reference` (which does not use the mesh or the tracer), and how
     frames and traces score against it: misclassified pixels (hit where the reference
-    misses or the reverse) and the mean absolute eye-depth error over pixels both hit."""
+    misses or the reverse; the floor is the rays whose hit / miss state the reference
+    cannot certify) and the mean absolute eye-depth error over pixels both hit whose
+    reference depth is certified to :data:`REFERENCE_DEPTH_TOL` (``depth_ok``); the others
+    are left out of the depth score and counted as ``depth_uncertain_px``."""
 
     def __init__(self, sf: SceneFile) -> None:
         t0 = time.perf_counter()
         self.surface = implicit_surface(sf)
         self.eye, self.dirs, self.cos = pixel_rays(sf.scene)
-        t, self.uncertain = implicit_reference(self.surface.f, self.eye, self.dirs, self.surface.bounds,
-                                               self.surface.lipschitz)
+        res = implicit_reference(self.surface.f, self.eye, self.dirs, self.surface.bounds, self.surface.lipschitz)
+        t = res.t
+        self.uncertain = res.uncertain
         self.hit = np.isfinite(t)
         self.depth = np.where(self.hit, t * self.cos, np.inf)
+        width = res.width
+        self.depth_ok = self.hit & (width <= REFERENCE_DEPTH_TOL)
         self.shape = (sf.scene.height, sf.scene.width)
-        # the bisection's last bracket (float64 rounding of t ~ 3) times the largest cos
-        self.depth_floor = float(np.spacing(np.max(np.where(self.hit, t, 0.0)))) * 2
+        # eye depth t cos with cos <= 1: the certified bound on t (t - lower) and the rounding
+        # of the bisected t (2 ulps of the largest t) bound its error, cos only shrinks it
+        rounding = float(np.spacing(np.max(np.where(self.hit, t, 0.0)))) * 2
+        w_ok = width[self.depth_ok] * self.cos[self.depth_ok]
+        self.depth_floor = (float(w_ok.mean()) if w_ok.size else 0.0) + rounding
         self.info = {"reference": (f"certified ray march of the field inside its bounds: samples every "
                                    f"{REFERENCE_DT:g}, candidate intervals (Lipschitz bound "
                                    f"{self.surface.lipschitz:.3g}) resampled {REFERENCE_SUB}x finer, "
-                                   "hits bisected to float64 rounding; no mesh, no sphere tracing"),
+                                   "hits bisected to float64 rounding, up to "
+                                   f"{REFERENCE_STEPS} Lipschitz steps certify the first hit; no mesh, "
+                                   "no sphere tracing"),
                      "lipschitz": self.surface.lipschitz, "implicit": self.surface.expr,
                      "uncertain_px": self.uncertain, "hit_px": int(self.hit.sum()),
-                     "floor_source": "misclassified: rays the reference cannot certify; depth: float64 "
+                     "depth_uncertain_px": int(np.count_nonzero(self.hit & ~self.depth_ok)),
+                     "depth_bound_mean": float(w_ok.mean()) if w_ok.size else 0.0,
+                     "depth_bound_max": float(w_ok.max()) if w_ok.size else 0.0,
+                     "floor_source": "misclassified: rays whose hit / miss the reference cannot certify; depth: "
+                                     "the mean certified bound on the first hit (t - lower) times cos over "
+                                     f"the scored pixels (bound <= {REFERENCE_DEPTH_TOL:g}), plus float64 "
                                      "rounding of the bisected hit",
                      "reference_time_s": time.perf_counter() - t0}
 
     def score_depth(self, depth: NDArray) -> tuple[float, dict[str, float]]:
-        """(misclassified px, extra) of an eye-depth image or vector (inf = miss)."""
+        """(misclassified px, extra) of an eye-depth image or vector (inf = miss). The depth
+        error is over pixels both hit whose reference depth is certified (``depth_ok``)."""
         z = np.asarray(depth, dtype=np.float64).ravel()
         hit = np.isfinite(z)
         both = hit & self.hit
-        err = np.abs(z[both] - self.depth[both])
-        extra = {"both_hit_px": int(np.count_nonzero(both)), "false_hit_px": int(np.count_nonzero(hit & ~self.hit)),
+        scored = both & self.depth_ok
+        err = np.abs(z[scored] - self.depth[scored])
+        extra = {"both_hit_px": int(np.count_nonzero(both)), "depth_scored_px": int(np.count_nonzero(scored)),
+                 "false_hit_px": int(np.count_nonzero(hit & ~self.hit)),
                  "missed_px": int(np.count_nonzero(~hit & self.hit)),
                  "depth_mean_abs": float(err.mean()) if err.size else 0.0,
                  "depth_max_abs": float(err.max()) if err.size else 0.0,
@@ -778,8 +877,9 @@ def _depth_twin(p: dict, floor: float) -> dict:
     """The depth-error point of a misclassification point: same run, own plot."""
     q = {**p, "family": p["family"] + "_depth", "metric": "depth_mean_abs", "floor": floor}
     if p.get("status") == "ok" and p.get("extra"):
-        if p["extra"]["both_hit_px"] == 0:  # no pixel to measure depth on: no depth error, not 0
-            q.update(status="no_hits", message="no pixel hit by both the reference and this point", error=None)
+        if p["extra"]["depth_scored_px"] == 0:  # no pixel to measure depth on: no depth error, not 0
+            q.update(status="no_hits", message="no pixel hit by both the reference (depth certified) and this "
+                                               "point", error=None)
         else:
             q["error"] = p["extra"]["depth_mean_abs"]
     return q
@@ -884,11 +984,30 @@ def _screen(scene: Scene, dtype: Any) -> tuple[NDArray, NDArray]:
     return np.concatenate(xy), np.concatenate(zw)
 
 
-def _resolve(tri: NDArray, x: NDArray, y: NDArray, z: NDArray, w: int, h: int) -> tuple[NDArray, NDArray, NDArray]:
-    """Winner (triangle index, -1 = background), coverage count and depth per pixel, image
-    rows top first: the seed's z-buffer (``z < zbuffer``, smallest depth wins; ties to the
-    first triangle, as drawing in order with a strict test)."""
+class Visibility(NamedTuple):
+    """Point-sampled visibility up to the z-buffer, image rows top first: ``winner`` (H, W)
+    triangle index (-1 = background), ``count`` (H, W) how many triangles cover the pixel
+    center, ``depth`` (H, W) the winner's window depth (inf = background) and ``fragments``
+    the covered (pixel, triangle) pairs as ``pixel * T + triangle`` (unsorted), T =
+    ``triangles``."""
+
+    winner: NDArray[np.int64]
+    count: NDArray[np.int64]
+    depth: NDArray[np.float64]
+    fragments: NDArray[np.int64]
+    triangles: int
+
+
+def _resolve(tri: NDArray, x: NDArray, y: NDArray, z: NDArray, w: int, h: int, n_tri: int) -> Visibility:
+    """The seed's z-buffer (``z < zbuffer``, smallest depth wins; ties to the first
+    triangle, as drawing in order with a strict test), with the oracle's per-sample depth
+    clip (:func:`oracle.pipeline.zbuffer`: samples outside ``0 <= z <= 1`` are discarded).
+    Coverage (``count``, ``fragments``) is the raster's, before the depth clip."""
     pix = (h - 1 - y) * w + x
+    count = np.bincount(pix, minlength=w * h)
+    frags = pix * n_tri + tri
+    keep = (z >= 0.0) & (z <= 1.0)
+    pix, tri, z = pix[keep], tri[keep], z[keep]
     order = np.lexsort((tri, z, pix))
     first = np.ones(len(order), bool)
     first[1:] = pix[order][1:] != pix[order][:-1]
@@ -897,66 +1016,111 @@ def _resolve(tri: NDArray, x: NDArray, y: NDArray, z: NDArray, w: int, h: int) -
     sel = order[first]
     win[pix[sel]] = tri[sel]
     dep[pix[sel]] = z[sel]
-    count = np.bincount(pix, minlength=w * h)
-    return win.reshape(h, w), count.reshape(h, w), dep.reshape(h, w)
+    return Visibility(win.reshape(h, w), count.reshape(h, w), dep.reshape(h, w), frags, n_tri)
 
 
-def raster_visibility(scene: Scene, dtype: Any = None, top_left: bool = True) -> tuple[NDArray, NDArray, NDArray]:
-    """Point-sampled visibility of a scene up to the z-buffer: ``(winner, count, depth)``.
+def raster_visibility(scene: Scene, dtype: Any = None, top_left: bool = True) -> Visibility:
+    """Point-sampled visibility of a scene up to the z-buffer (:class:`Visibility`).
 
-    ``dtype=None`` is the oracle's raster: float64 transforms, vertices snapped to 8
-    subpixel bits and integer edge functions (:func:`oracle.raster.rasterize_batch`),
-    barycentrics ``e / area2`` in float64. A float dtype does everything in it: transforms
-    (:func:`_screen`), edge functions (:func:`oracle.raster.rasterize_float`), barycentrics
-    and the screen-linear depth interpolation (:func:`oracle.interpolate.interpolate`).
+    ``dtype=None`` is the oracle's own raster and depth rule (:func:`oracle.pipeline.render`):
+    float64 transforms, vertices snapped to 8 subpixel bits and integer edge functions
+    (:func:`oracle.raster.rasterize_batch`) for coverage only, and the window depth
+    interpolated on the *unsnapped* window positions at the sample
+    (``oracle.pipeline._sample_depth_batch``, the arithmetic of
+    :func:`oracle.pipeline.zbuffer`; tested equal to it). A float dtype does everything in
+    it: transforms (:func:`_screen`), edge functions without snapping
+    (:func:`oracle.raster.rasterize_float`), barycentrics and the screen-linear depth
+    interpolation (:func:`oracle.interpolate.interpolate`). Both start from the same
+    float64 window positions (:func:`_screen`) when ``dtype`` is float64, so a float64
+    point differs from the reference by coverage (snapping to 1/256 px, which float64 does
+    not do) and by float64 rounding in the depth, nothing else.
     """
     from oracle.interpolate import interpolate
+    from oracle.pipeline import _sample_depth_batch
     from oracle.raster import offsets_to_fixed, rasterize_batch, rasterize_float, sample_offsets, snap
 
     w, h = scene.width, scene.height
     if dtype is None:
         xy, zw = _screen(scene, np.float64)
-        f = rasterize_batch(snap(xy), w, h, offsets_to_fixed(sample_offsets("point")), top_left=top_left)
-        bary = f.e / f.area2[f.tri, None].astype(np.float64)
-        swapped, dt = f.swapped, np.float64
+        offs = offsets_to_fixed(sample_offsets("point"))
+        one = float(1 << 8)
+        f = rasterize_batch(snap(xy), w, h, offs, top_left=top_left)
+        # the pipeline's depth: barycentrics of the exact triangle (winding-independent)
+        z = _sample_depth_batch(xy, zw, f.tri, f.x + offs[f.s, 0] / one, f.y + offs[f.s, 1] / one)
     else:
         xy, zw = _screen(scene, dtype)
         f = rasterize_float(xy, w, h, dtype, top_left=top_left)
-        bary, swapped, dt = f.barycentric, f.swapped, dtype
-    zw = zw.copy()
-    zw[swapped] = zw[swapped][:, [0, 2, 1]]  # the rasterized vertex order
-    z = interpolate(bary, zw[f.tri][..., None], dtype=dt)[:, 0]
-    return _resolve(f.tri, f.x, f.y, z.astype(np.float64), w, h)
+        zw = zw.copy()
+        zw[f.swapped] = zw[f.swapped][:, [0, 2, 1]]  # the rasterized vertex order
+        z = interpolate(f.barycentric, zw[f.tri][..., None], dtype=dtype)[:, 0]
+    return _resolve(f.tri, f.x, f.y, np.asarray(z, dtype=np.float64), w, h, len(xy))
 
 
+def visibility_differences(ref: Visibility, var: Visibility) -> dict[str, int]:
+    """Why the visible triangle differs from the reference, pixel by pixel.
+
+    ``depth_decided_px``: both rasters cover the pixel with both the reference's winner and
+    the variant's, so the depth test alone chose differently (the depth arithmetic: the
+    reference evaluates the same formula on the same unsnapped positions). ``coverage_decided_px``:
+    the rest, where one winner (or the background) is not covered in the other raster: the
+    outline or a shared edge moved (snapping, the edge rule, float edge functions or float
+    transforms)."""
+    if ref.triangles != var.triangles or ref.winner.shape != var.winner.shape:
+        raise ValueError("visibility_differences: the two rasters are of different scenes")
+    t = ref.triangles
+    rw, vw = ref.winner.ravel(), var.winner.ravel()
+    pix = np.nonzero(rw != vw)[0]
+    a, b = rw[pix], vw[pix]
+
+    def covers(frags: NDArray, tri: NDArray) -> NDArray[np.bool_]:
+        return (tri >= 0) & np.isin(pix * t + tri, frags)
+
+    both = covers(ref.fragments, a) & covers(ref.fragments, b) & covers(var.fragments, a) & covers(var.fragments, b)
+    return {"depth_decided_px": int(np.count_nonzero(both)), "coverage_decided_px": int(np.count_nonzero(~both))}
 def raster_precision_points(fam: str, sf: SceneFile, repeats: int = MIN_REPEATS) -> tuple[list[dict], dict]:
     """float32 vs float64 vs the oracle's fixed point, in raster and depth, on a hard case:
     each variant of :data:`RASTER_VARIANTS` timed (transform, raster, depth interpolation and
     z-buffer, in this process) and scored by the pixels whose visible triangle (or
-    background) differs from the fixed-point raster's. ``extra``: uncovered pixels (the
-    fixed point covers them, no triangle does here: a crack inside a mesh, or an outline
-    moved by the 1/256 px snapping the float path does not do), double hits (covered more
-    often than by the fixed point, as on a shared edge under ``e >= 0``) and the largest
-    relative depth error where both pick the same triangle."""
+    background) differs from the reference, the oracle's raster (``raster_visibility(scene)``:
+    snapped coverage, depth on the exact triangle, as :func:`oracle.pipeline.render`).
+
+    What a point measures: the fixed-point point is the reference itself (0 px; its time).
+    The reference's depth is the float variants' formula on the same float64 window
+    positions, so a difference has one of two causes, split in ``extra``
+    (:func:`visibility_differences`): ``depth_decided_px``, the depth test chose differently
+    between two triangles both rasters cover there (float rounding of the depth: 0 expected
+    in float64, whose depth differs from the reference's by rounding only, see
+    ``depth_max_rel``), and ``coverage_decided_px``, a winner not covered in the other
+    raster. Coverage is a separate effect from precision: the float rasters do not snap,
+    so float64 top-left's coverage differences are the oracle's 1/256 px snapping alone,
+    ``e >= 0`` adds the edge rule (shared edges covered twice), and float32 adds float32
+    transforms and edge functions on top of both. Also in ``extra``: uncovered pixels (the
+    fixed point covers them, no triangle does here), double hits (covered more often than
+    by the fixed point), pixels whose covered / uncovered state differs, and the largest
+    relative depth difference where both pick the same triangle."""
     scene = sf.scene
-    ref_win, ref_count, ref_dep = raster_visibility(scene)
+    ref = raster_visibility(scene)
     pts = []
     for series, setting, dtype, tl in RASTER_VARIANTS:
-        (win, count, dep), times = _timed(lambda dtype=dtype, tl=tl: raster_visibility(scene, dtype, tl), repeats)
-        same = (win == ref_win) & (win >= 0)
-        rel = np.abs(dep[same] - ref_dep[same]) / np.abs(ref_dep[same])
-        extra = {"uncovered_px": int(np.count_nonzero((ref_count > 0) & (count == 0))),
-                 "double_hit_px": int(np.count_nonzero(count > ref_count)),
-                 "coverage_diff_px": int(np.count_nonzero((count > 0) != (ref_count > 0))),
+        var, times = _timed(lambda dtype=dtype, tl=tl: raster_visibility(scene, dtype, tl), repeats)
+        same = (var.winner == ref.winner) & (var.winner >= 0)
+        rel = np.abs(var.depth[same] - ref.depth[same]) / np.abs(ref.depth[same])
+        extra = {"uncovered_px": int(np.count_nonzero((ref.count > 0) & (var.count == 0))),
+                 "double_hit_px": int(np.count_nonzero(var.count > ref.count)),
+                 "coverage_diff_px": int(np.count_nonzero((var.count > 0) != (ref.count > 0))),
+                 **visibility_differences(ref, var),
                  "depth_max_rel": float(rel.max()) if rel.size else 0.0,
-                 "triangles": int(sum(len(m.indices) for m in scene.meshes))}
+                 "triangles": ref.triangles}
         pts.append({"ladder": "precision", "family": fam, "scene": sf.name, "renderer": "oracle",
                     "series": series, "setting": setting, "status": "ok", **_stats(times),
-                    "error": float(np.count_nonzero(win != ref_win)), "metric": "misclassified_px", "floor": 0.0,
-                    "extra": extra})
-    info = {"reference": "the oracle's raster: float64 transforms, 8-bit snapping, integer edge functions, "
-                         "top-left rule, float64 depth",
+                    "error": float(np.count_nonzero(var.winner != ref.winner)), "metric": "misclassified_px",
+                    "floor": 0.0, "extra": extra})
+    info = {"reference": "the oracle's raster: float64 transforms, 8-bit snapping and integer edge functions "
+                         "(top-left rule) for coverage, depth interpolated on the unsnapped triangle "
+                         "(oracle.pipeline's depth rule)",
             "floor_source": "0 px: the fixed-point raster against itself",
+            "scoring": "extra.depth_decided_px: float depth rounding; extra.coverage_decided_px: snapping "
+                       "(float64 top-left), plus the edge rule (e >= 0), plus float32 transforms and edges",
             "timing": "transform + raster + depth interpolation + z-buffer, in the sweep process",
             "image": f"{scene.width}x{scene.height}"}
     return pts, info

@@ -213,27 +213,108 @@ def test_implicit_reference_equals_the_closed_form_ray_intersections():
     """The certified march (no tracer, no mesh) against closed forms: ray-sphere on the
     algebraic sphere (Lipschitz bound 2 rho) and on its SDF (bound 1), ray-torus (the
     quartic) on a row of the torus scene's rays. Hit masks agree except on the rays the
-    reference itself reports uncertain (grazing ones) and hit distances to 1e-9."""
+    reference itself reports uncertain (grazing ones), hit distances agree to 1e-9, and
+    the exact first hit lies in the certified interval [lower, t] of every hit."""
     sc = load_scene("implicit_sphere").scene
     eye, dirs, _ = sweep.pixel_rays(sc)
     exact = _ray_sphere(eye, dirs)
     bounds = np.array([[-1.3] * 3, [1.3] * 3])
     for f, lam in ((lambda p: np.sum(p * p, axis=-1) - 1.0, 2 * np.linalg.norm(eye)),
                    (lambda p: np.linalg.norm(p, axis=-1) - 1.0, 1.0)):
-        t, uncertain = sweep.implicit_reference(f, eye, dirs, bounds, lam)
-        assert np.count_nonzero(np.isfinite(t) != np.isfinite(exact)) <= uncertain <= 20
+        res = sweep.implicit_reference(f, eye, dirs, bounds, lam)
+        t = res.t
+        assert np.count_nonzero(np.isfinite(t) != np.isfinite(exact)) <= res.uncertain <= 20
         both = np.isfinite(t) & np.isfinite(exact)
         assert both.sum() > 10000 and np.max(np.abs(t[both] - exact[both])) < 1e-9
+        assert np.all(res.lower[both] <= exact[both] + 1e-12) and np.all(exact[both] <= t[both] + 1e-12)
     tsf = load_scene("implicit_torus")
     surf = sweep.implicit_surface(tsf)
     eye, dirs, _ = sweep.pixel_rays(tsf.scene)
     rows = dirs.reshape(160, 160, 3)[[60, 80, 100]].reshape(-1, 3)
-    t, uncertain = sweep.implicit_reference(surf.f, eye, rows, surf.bounds, surf.lipschitz)
+    res = sweep.implicit_reference(surf.f, eye, rows, surf.bounds, surf.lipschitz)
+    t = res.t
     exact = _ray_torus(eye, rows, 1.0, 0.35)
     assert np.isfinite(exact).sum() > 100
-    assert np.count_nonzero(np.isfinite(t) != np.isfinite(exact)) <= uncertain
+    assert np.count_nonzero(np.isfinite(t) != np.isfinite(exact)) <= res.uncertain
     both = np.isfinite(t) & np.isfinite(exact)
     assert np.max(np.abs(t[both] - exact[both])) < 1e-7
+    assert np.all(res.lower[both] <= exact[both] + 1e-9)
+
+
+def _two_spheres(c1, r1, c2, r2):
+    """SDF of two spheres (Lipschitz 1) and, for rays from o along unit d, the exact first
+    crossing of their union: the smaller entry distance of the two closed-form ray-sphere hits."""
+    def f(p):
+        return np.minimum(np.linalg.norm(p - c1, axis=-1) - r1, np.linalg.norm(p - c2, axis=-1) - r2)
+
+    def first(o, d):
+        return np.minimum(_ray_sphere(o - c1, d, r1), _ray_sphere(o - c2, d, r2))
+
+    return f, first
+
+
+def test_implicit_reference_never_certifies_the_second_crossing_of_a_grazed_ray():
+    """A ray along +z grazes sphere 1 (radius 0.3, axis distance sqrt(r^2 - h^2): a chord of
+    2h = 1e-4 along the ray, centered between two of the march's fine samples, which are
+    3.1e-4 apart) before it crosses sphere 2 (radius 0.5, centered on the axis). The
+    samples show only sphere 2's crossing, at 2.5; the true first hit is sphere 1's, at
+    1.5033 - h (closed form). The reference must report that first crossing or leave the
+    ray's depth uncertified (t - lower above the scoring tolerance); never 2.5 as certain.
+    A march that counted only rays ending without a hit as uncertain (this file's
+    reference until issue 8's review) returned 2.5 with nothing flagged. With the chord
+    over a fine sample the samples find sphere 1's crossing (exact; its certified bound
+    stays wide, the Lipschitz steps crawl near a tangency), and a ray passing sphere 1 at
+    distance 1e-3 gets sphere 2's crossing, certified and exact."""
+    dt, sub = sweep.REFERENCE_DT, sweep.REFERENCE_SUB
+    fine = dt / sub
+    r1, h = 0.3, 5e-5
+    o = np.zeros(3)
+    d = np.array([[0.0, 0.0, 1.0]])
+    bounds = np.array([[-1.0, -1.0, 1.0], [1.0, 1.0, 4.0]])  # box entry at t0 = 1: samples at 1 + k dt / sub
+    cases = {"between samples": 1.0 + 50 * dt + 10.5 * fine, "on a sample": 1.0 + 50 * dt + 10 * fine}
+    for label, tc in cases.items():
+        c1 = np.array([0.0, np.sqrt(r1 * r1 - h * h), tc])
+        f, first = _two_spheres(c1, r1, np.array([0.0, 0.0, 3.0]), 0.5)
+        # the chord's entry, tc - h by construction (the quadratic formula loses ~2e-12 to
+        # cancellation here); the root itself is defined to ~6e-13 (f's rounding over its
+        # slope h / r along the ray), hence tol
+        exact, tol = tc - h, 1e-11
+        assert abs(first(o, d)[0] - exact) < 1e-9  # sphere 1 is the first crossing
+        for steps in (64, sweep.REFERENCE_STEPS):
+            res = sweep.implicit_reference(f, o, d, bounds, 1.0, steps=steps)
+            t, lower = res.t[0], res.lower[0]
+            assert np.isfinite(t) and lower <= exact + tol and exact <= t + tol, (label, steps, t, lower)
+            certified = res.width[0] <= sweep.REFERENCE_DEPTH_TOL
+            assert not (certified and abs(t - 2.5) < 1e-6), (label, steps)
+            if certified:
+                assert abs(t - exact) <= sweep.REFERENCE_DEPTH_TOL + tol
+        if label == "on a sample":  # the samples find sphere 1; its near-tangency leaves t uncertified
+            assert abs(res.t[0] - exact) < tol
+    # sphere 1 passed at 1e-3: no crossing, the reference certifies sphere 2's
+    f, first = _two_spheres(np.array([0.0, r1 + 1e-3, 1.6]), r1, np.array([0.0, 0.0, 3.0]), 0.5)
+    res = sweep.implicit_reference(f, o, d, bounds, 1.0)
+    assert abs(res.t[0] - 2.5) < 1e-12 and res.width[0] <= sweep.REFERENCE_DEPTH_TOL and res.uncertain == 0
+
+
+def test_implicit_reference_certified_hits_are_exact_first_crossings_of_two_spheres():
+    """A fan of rays across two overlapping-in-view spheres, many of them grazing the front
+    one: wherever the reference certifies a hit (t - lower <= tolerance) it is the
+    closed-form first crossing to that tolerance, every exact first hit lies in [lower, t],
+    and hit masks differ only on rays the reference reports uncertain."""
+    c1, c2 = np.array([0.12, 0.0, 2.0]), np.array([0.0, 0.0, 3.0])
+    f, first = _two_spheres(c1, 0.3, c2, 0.5)
+    o = np.zeros(3)
+    ang = np.linspace(-0.25, 0.25, 801)  # through both silhouettes, in the plane y = 0
+    d = np.stack([np.sin(ang), np.zeros_like(ang), np.cos(ang)], axis=1)
+    exact = first(o, d)
+    res = sweep.implicit_reference(f, o, d, np.array([[-1.5, -1.5, 1.0], [1.5, 1.5, 4.0]]), 1.0)
+    hit, ex = np.isfinite(res.t), np.isfinite(exact)
+    assert ex.sum() > 500 and np.count_nonzero(hit != ex) <= res.uncertain
+    both = hit & ex
+    assert np.all(res.lower[both] <= exact[both] + 1e-12) and np.all(exact[both] <= res.t[both] + 1e-12)
+    ok = both & (res.width <= sweep.REFERENCE_DEPTH_TOL)
+    assert ok.sum() > 0.95 * both.sum()
+    assert np.max(np.abs(res.t[ok] - exact[ok])) <= sweep.REFERENCE_DEPTH_TOL + 1e-12
 
 
 def test_lipschitz_bounds_of_the_implicit_scenes():
@@ -313,3 +394,33 @@ def test_float32_raster_loses_far_from_origin_and_z_fighting():
     assert z[("float64", "top-left")]["error"] == 0 and z[("float32", "top-left")]["error"] > 0
     assert z[("float64", "top-left")]["extra"]["double_hit_px"] == 0
     assert z[("float64", "e >= 0")]["extra"]["double_hit_px"] > 0
+    # the quads cover the same pixels: every float32 difference is the depth test's
+    assert z[("float32", "top-left")]["extra"]["depth_decided_px"] == z[("float32", "top-left")]["error"]
+    # far_from_origin's float32 outline moves: its differences are coverage's
+    assert e[("float32", "top-left")]["extra"]["coverage_decided_px"] == e[("float32", "top-left")]["error"]
+
+
+def test_fixed_point_reference_is_the_oracles_visibility_and_float64_differs_by_rounding_only():
+    """The precision ladder's reference is what oracle.pipeline.render draws: its winner
+    per pixel is the render's face_id AOV (another path: the pipeline's own transforms,
+    clipping and z-buffer), on far_from_origin at 1e6 and on the 1,280-triangle sphere.
+    The reference's depth is the pipeline's (the exact triangle, not the snapped one), so
+    float64's depth differs from it by rounding (measured 3e-16 / 5e-16 relative; a
+    reference interpolating on the snapped triangle differed by 9.4e-6 / 6e-6) and no
+    pixel is decided by the depth test; the sphere's 8 px are coverage (1/256 px
+    snapping, which float64 does not do)."""
+    from oracle.pipeline import render
+
+    for name in ("far_from_origin", "sphere_blinn_phong"):
+        sc = load_scene(name).scene
+        ref = sweep.raster_visibility(sc)
+        assert np.array_equal(ref.winner, render(sc).aovs["face_id"]), name
+        v64 = sweep.raster_visibility(sc, np.float64, True)
+        same = (v64.winner == ref.winner) & (ref.winner >= 0)
+        assert same.sum() > 1000
+        assert np.max(np.abs(v64.depth[same] - ref.depth[same]) / ref.depth[same]) < 1e-14, name
+        diff = sweep.visibility_differences(ref, v64)
+        assert diff["depth_decided_px"] == 0
+        assert diff["coverage_decided_px"] == np.count_nonzero(v64.winner != ref.winner)
+        if name == "sphere_blinn_phong":
+            assert 0 < diff["coverage_decided_px"] < 50
