@@ -795,7 +795,7 @@ def implicit_reference(f: Callable[[NDArray], NDArray], origin: NDArray, dirs: N
             todo = todo[~root & moved & (lb[todo] < cap[todo])]
         hit = np.isfinite(th)
         t_hit[rows] = th
-        # a miss whose steps reached the box exit is certified; 1 ulp of cap counts as reached
+        # a miss whose steps reached the box exit (to 2 ulps) is certified
         done = ~hit & (lb >= cap - 2 * np.spacing(np.abs(cap)))
         lower[rows] = np.where(done | ~np.isfinite(lb), np.inf, lb)
     return ImplicitHits(t_hit, lower)
