@@ -1114,6 +1114,34 @@ def test_antialiased_scenes_match_the_oracle(available: MitsubaRenderer, name: s
         assert depth_rel_err(f, g) < 1e-5
 
 
+@pytest.mark.parametrize("integrator, samples", [("unshadowed", "msaa4"), ("unshadowed", "ssaa4"),
+                                                  ("direct", "ssaa2")])
+@pytest.mark.parametrize("kind", ["perspective", "orthographic"])
+def test_moving_the_sensor_equals_rebuilding_the_scene(available: MitsubaRenderer, kind: str, integrator: str,
+                                                       samples: str) -> None:
+    """render() builds the Mitsuba scenes once and, per sample position, only changes the
+    sensors' traversed parameters (principal point / to_world) and the MSAA shift. Each
+    position's image equals, bit for bit, the one of scenes built from scratch at that position
+    (Mitsuba's plugin constructor: the previous per-sample rebuild); and the positions really
+    differ (the edges of a lit sphere and a two-light scene move between them)."""
+    r = MitsubaRenderer(integrator)
+    assert r.availability() == (True, "")
+    mi, _ = mr._import_mitsuba()
+    lights = (PointLight([2.0, 2.5, 3.0], [12.0] * 3), PointLight([-2.0, 1.0, 2.0], [4.0] * 3))
+    sc = dataclasses.replace(sphere_scene(24, kind, subdivisions=2, lights=lights), samples=samples)
+    offsets = mr.sample_offsets(samples)
+    once = r._prepare(mi, sc, r.integrator, offsets[0], center=samples.startswith("msaa"))
+    images = []
+    for off in offsets:
+        moved = r._render_at(mi, sc, once, off)
+        rebuilt = r._render_at(mi, sc, r._prepare(mi, sc, r.integrator, off, center=samples.startswith("msaa")), off)
+        for a, b in zip(moved, rebuilt, strict=True):
+            assert np.array_equal(a, b)
+        images.append(moved[0])
+    assert all(not np.array_equal(images[0], img) for img in images[1:])
+    assert len(once["scenes"]) == (1 if integrator == "unshadowed" else 1 + len(lights))
+
+
 #: Gouraud vertex cases, each lit by hand (seed "L = L_a + L_d + L_s" with ka = 0.1, Ia = 2, so
 #: L_a = 0.2): (lights, eye, shininess, specular_gate, vertex positions, unit normals, expected
 #: colors). KD and KS_G are the material's kd and ks.
