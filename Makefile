@@ -39,7 +39,9 @@ $(STAMP): pyproject.toml examples/mini_raster/pyproject.toml
 run: setup
 	$(BIN)/conformance run --renderer oracle,pyrender,mitsuba,mini --out $(OUT) --jobs $(JOBS); \
 	  status=$$?; \
-	  $(BIN)/conformance sweep --quick --out $(OUT)/sweep >/dev/null && $(BIN)/conformance report $(OUT) >/dev/null; \
+	  if $(BIN)/conformance sweep --quick --out $(OUT)/sweep >$(OUT)/sweep.log 2>&1; then \
+	    $(BIN)/conformance report $(OUT) >/dev/null; \
+	  else echo "sweep failed: see $(OUT)/sweep.log"; fi; \
 	  echo "report: $(OUT)/index.html"; exit $$status
 
 lint: setup

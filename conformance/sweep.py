@@ -332,7 +332,9 @@ def ladder_jobs(family: str, sf: SceneFile, renderer: str, quick: bool = False,
     if ladder == "coverage":
         for smp in (QUICK["coverage"] if quick else COVERAGE_SETTINGS):
             if keep(smp):
-                need = {"point": "coverage", "analytic": "analytic"}.get(smp, smp.rstrip("0123456789"))
+                # `msaa` is the 4 standard samples (docs/SCENE_FORMAT.md); other counts are their own knob
+                need = {"point": "coverage", "analytic": "analytic", "msaa4": "msaa"}.get(
+                    smp, smp if smp.startswith("msaa") else smp.rstrip("0123456789"))
                 jobs.append(Job(ladder, family, sf.name, renderer, smp, with_samples(base, smp), need))
     elif ladder == "texture":
         for label, filt, aniso in TEXTURE_SETTINGS:

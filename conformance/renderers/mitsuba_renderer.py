@@ -174,7 +174,9 @@ LIBLLVM19_PATTERNS = (
 #: Environment-map kinds drawn through the unshadowed integrator (not with ``direct``).
 ENVMAP_CAPABILITIES = frozenset({"envmap.latlong", "envmap.sphere"})
 #: Capabilities that live in the unshadowed (Python) integrator, dropped with ``direct``.
-UNSHADOWED_CAPABILITIES = ENVMAP_CAPABILITIES | {"msaa"}
+#: msaa is the 4 standard samples; msaa2/8/16 the other Vulkan counts (the sweep's ladder)
+MSAA_CAPABILITIES = {"msaa", "msaa2", "msaa8", "msaa16"}
+UNSHADOWED_CAPABILITIES = ENVMAP_CAPABILITIES | MSAA_CAPABILITIES
 #: Integrators: ``auto`` = ``unshadowed`` in llvm variants, ``direct`` otherwise.
 INTEGRATORS = ("auto", "unshadowed", "direct")
 
@@ -795,7 +797,7 @@ class MitsubaRenderer(Renderer):
         "coverage", "depth", "perspective", "orthographic", "vertex_color", "unlit",
         "blinn_phong", "phong_shading", "flat_shading", "near_clip", "multiple_lights",
         "texture.nearest", "texture.bilinear", "light.spot", "light.directional", "shadow.ray",
-        "msaa", "ssaa", "gouraud_shading", "ao_map", "normal_map", "bump", *ENVMAP_CAPABILITIES,
+        *MSAA_CAPABILITIES, "ssaa", "gouraud_shading", "ao_map", "normal_map", "bump", *ENVMAP_CAPABILITIES,
     })
 
     def __init__(self, integrator: str = "auto") -> None:

@@ -166,7 +166,8 @@ def test_capabilities_are_the_documented_names() -> None:
         "coverage", "depth", "perspective", "orthographic", "vertex_color", "unlit",
         "blinn_phong", "phong_shading", "flat_shading", "near_clip", "multiple_lights",
         "texture.nearest", "texture.bilinear", "light.spot", "light.directional", "shadow.ray",
-        "envmap.latlong", "envmap.sphere", "msaa", "ssaa", "gouraud_shading", "ao_map", "normal_map", "bump"}
+        "envmap.latlong", "envmap.sphere", "msaa", "msaa2", "msaa8", "msaa16", "ssaa", "gouraud_shading", "ao_map",
+        "normal_map", "bump"}
     assert r.missing(["coverage", "msaa", "ssaa", "gouraud_shading", "bump", "normal_map", "ao_map"]) == []
     # what a ray tracer does not do (a rasterizer's fill rule, shadow maps), or this adapter cannot do honestly
     assert r.missing(["shadow_map", "envmap.cube", "solid_texture", "top_left_rule"]) == [
@@ -1024,6 +1025,10 @@ def test_scalar_rgb_spot_shadows_in_a_child_process(available: MitsubaRenderer, 
 # ---------------------------------------------------------------- MSAA / SSAA, Gouraud, detail maps
 #: Vulkan 1.3 Table 43, standard locations for 4 samples (origin upper-left, y down).
 VULKAN_4 = [(0.375, 0.125), (0.875, 0.375), (0.125, 0.625), (0.625, 0.875)]
+#: ... and for 16 samples (the sweep's top MSAA rung).
+VULKAN_16 = [(0.5625, 0.5625), (0.4375, 0.3125), (0.3125, 0.625), (0.75, 0.4375), (0.1875, 0.375), (0.625, 0.8125),
+             (0.8125, 0.6875), (0.6875, 0.1875), (0.375, 0.875), (0.5, 0.0625), (0.25, 0.125), (0.125, 0.75),
+             (0.0, 0.5), (0.9375, 0.25), (0.875, 0.9375), (0.0625, 0.0)]
 
 
 def pixel_scene(kind: str, meshes: tuple[Mesh, ...], samples: str = "point", size: int = 8,
@@ -1043,7 +1048,7 @@ def quad(x1: float, y1: float, material: Material, x0: float = -2.0, y0: float =
 
 
 @pytest.mark.parametrize("kind", ["orthographic", "perspective"])
-def test_msaa4_and_ssaa4_coverage_fractions_are_the_sample_patterns(available: MitsubaRenderer, kind: str) -> None:
+def test_msaa_and_ssaa_coverage_fractions_are_the_sample_patterns(available: MitsubaRenderer, kind: str) -> None:
     """A white quad covering x < 3.7, y < 2.7 (world = pixels): column 3 / row 2 are cut at 0.7
     of a pixel. Vulkan's 4 locations (converted to y up) put 3 of 4 samples at x < 0.7, 3 of 4 at
     y < 0.7 and 2 in the corner; a 4 x 4 ordered grid puts 12 of 16, 12 of 16 and 9 of 16. Both
@@ -1052,16 +1057,20 @@ def test_msaa4_and_ssaa4_coverage_fractions_are_the_sample_patterns(available: M
     inside = [(x, 1.0 - y) for x, y in VULKAN_4]
     msaa_x = sum(x < 0.7 for x, _ in inside) / 4
     msaa_corner = sum(x < 0.7 and y < 0.7 for x, y in inside) / 4
-    for samples, edge, corner in (("msaa4", msaa_x, msaa_corner), ("ssaa4", 12 / 16, 9 / 16)):
+    in16 = [(x, 1.0 - y) for x, y in VULKAN_16]
+    m16_x, m16_y = sum(x < 0.7 for x, _ in in16) / 16, sum(y < 0.7 for _, y in in16) / 16
+    m16_corner = sum(x < 0.7 and y < 0.7 for x, y in in16) / 16
+    for samples, edge, edge_y, corner in (("msaa4", msaa_x, msaa_x, msaa_corner), ("ssaa4", 12 / 16, 12 / 16, 9 / 16),
+                                          ("msaa16", m16_x, m16_y, m16_corner)):
         f = available.render(pixel_scene(kind, (quad(3.7, 2.7, white),), samples))
         img = f.color[::-1, :, 0]  # img[y, x], y up
         report(f"{samples} {kind} quad corner", column=float(img[0, 3]), corner=float(img[2, 3]))
         assert np.allclose(img[:2, :3], 1.0) and np.allclose(img[3:], 0.0) and np.allclose(img[:, 4:], 0.0)
-        assert np.allclose(img[:2, 3], edge, atol=1e-6) and np.allclose(img[2, :3], edge, atol=1e-6)
+        assert np.allclose(img[:2, 3], edge, atol=1e-6) and np.allclose(img[2, :3], edge_y, atol=1e-6)
         assert abs(float(img[2, 3]) - corner) < 1e-6
         assert np.allclose(f.aovs["mask"][::-1][2, 3], corner)
         assert f"mitsuba:samples:{samples}:{4 if samples == 'msaa4' else 16}_renders" in f.passes
-    assert (msaa_x, msaa_corner) == (0.75, 0.5)
+    assert (msaa_x, msaa_corner) == (0.75, 0.5) and (m16_x, m16_y, m16_corner) == (12 / 16, 11 / 16, 8 / 16)
 
 
 def test_msaa_shades_each_primitive_once_at_the_pixel_center(available: MitsubaRenderer) -> None:
