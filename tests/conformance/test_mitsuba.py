@@ -594,6 +594,16 @@ def test_texture_multiplies_kd_in_blinn_phong(available: MitsubaRenderer, shadin
     assert float(err.max()) < 2e-3
 
 
+def _assert_na_and_refused(r: MitsubaRenderer, expected: dict[str, tuple[list[str], str]]) -> None:
+    """Each scene lacks exactly the listed capabilities (so the runner says n/a), and
+    rendering it anyway raises a ValueError whose message matches the reason."""
+    for name, (missing, why) in expected.items():
+        sf = load_scene(name)
+        assert r.missing(sf.requires) == missing, name
+        with pytest.raises(ValueError, match=why):
+            r.render(sf.scene)
+
+
 def test_mipmapped_and_other_filters_are_not_applicable(available: MitsubaRenderer) -> None:
     """bitmap has no mipmaps, anisotropy, EWA or bicubic: those scenes are n/a (their
     requirement is missing), and drawing them anyway raises, naming the reason."""
@@ -604,11 +614,7 @@ def test_mipmapped_and_other_filters_are_not_applicable(available: MitsubaRender
         "texture_minification_ewa": (["texture.ewa"], "mipmap"),
         "texture_magnification_bicubic": (["texture.bicubic"], "bicubic"),
     }
-    for name, (missing, why) in expected.items():
-        sf = load_scene(name)
-        assert available.missing(sf.requires) == missing, name
-        with pytest.raises(ValueError, match=why):
-            available.render(sf.scene)
+    _assert_na_and_refused(available, expected)
 
 
 def test_clamp_to_border_is_not_supported(available: MitsubaRenderer) -> None:
@@ -879,11 +885,7 @@ def test_shadow_maps_and_solid_textures_are_not_applicable(available: MitsubaRen
         "shadow_acne": (["shadow_map"], "shadow map"),
         "solid_texture_marble": (["solid_texture"], "solid"),
     }
-    for name, (missing, why) in expected.items():
-        sf = load_scene(name)
-        assert available.missing(sf.requires) == missing, name
-        with pytest.raises(ValueError, match=why):
-            available.render(sf.scene)
+    _assert_na_and_refused(available, expected)
 
 
 def test_envmap_emitter_lookup_equals_the_oracle_latlong_lookup(available: MitsubaRenderer) -> None:
