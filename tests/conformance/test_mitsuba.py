@@ -645,6 +645,21 @@ print(json.dumps(out))
 """
 
 
+def _render_in_scalar_child(scene: Scene, tmp_path: Path) -> tuple[dict, np.lib.npyio.NpzFile]:
+    """Render ``scene`` with the scalar_rgb variant in a child process (a variant is chosen
+    once per process); returns the child's JSON report and its frame arrays."""
+    scene_file, frame_file = tmp_path / "scene.pkl", tmp_path / "frame.npz"
+    scene_file.write_bytes(pickle.dumps(scene))
+    env = dict(os.environ, GFX_ORACLE_MITSUBA_VARIANT="scalar_rgb")
+    out = subprocess.run([sys.executable, "-c", _CHILD_SCRIPT, str(scene_file), str(frame_file)],
+                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    require(res["ok"], res["why"])
+    assert res["info"]["variant"] == "scalar_rgb"
+    return res, np.load(frame_file)
+
+
 @pytest.mark.slow
 def test_scalar_rgb_fallback_in_a_child_process(available: MitsubaRenderer, tmp_path) -> None:
     """The scalar_rgb path (``direct``, one pass per point light plus an emission pass,
@@ -663,19 +678,10 @@ def test_scalar_rgb_fallback_in_a_child_process(available: MitsubaRenderer, tmp_
     scene = Scene("scalar", 128, 128, sphere_scene().camera,
                   (Mesh("s", p, idx, material=mat, normals=n), tri), lights=lights,
                   ambient=[0.5, 0.5, 0.5], background=BACKGROUND)
-    scene_file, frame_file = tmp_path / "scene.pkl", tmp_path / "frame.npz"
-    scene_file.write_bytes(pickle.dumps(scene))
-    env = dict(os.environ, GFX_ORACLE_MITSUBA_VARIANT="scalar_rgb")
-    out = subprocess.run([sys.executable, "-c", _CHILD_SCRIPT, str(scene_file), str(frame_file)],
-                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr[-2000:]
-    res = json.loads(out.stdout.strip().splitlines()[-1])
-    require(res["ok"], res["why"])
-    assert res["info"]["variant"] == "scalar_rgb"
+    res, child = _render_in_scalar_child(scene, tmp_path)
     assert res["info"]["integrator"] == "direct"
     assert res["passes"] == ["mitsuba:aov+path(max_depth=1)", "mitsuba:direct(light 0)",
                              "mitsuba:direct(light 1)"]
-    child = np.load(frame_file)
     direct = MitsubaRenderer("direct").render(scene)
     g = oracle_render(scene)
     vs_direct = float(np.abs(child["color"] - direct.color).max())
@@ -705,16 +711,7 @@ def test_scalar_rgb_textures_in_a_child_process(available: MitsubaRenderer, tmp_
                uvs=[[0.0, 0.0], [2.3, 0.0], [0.0, 1.7]])
     left = dataclasses.replace(quad.meshes[0], model=compose(translate(-0.5, 0.0, 0.0), scale(0.5, 1.0, 1.0)))
     scene = dataclasses.replace(quad, meshes=(left, tri))
-    scene_file, frame_file = tmp_path / "scene.pkl", tmp_path / "frame.npz"
-    scene_file.write_bytes(pickle.dumps(scene))
-    env = dict(os.environ, GFX_ORACLE_MITSUBA_VARIANT="scalar_rgb")
-    out = subprocess.run([sys.executable, "-c", _CHILD_SCRIPT, str(scene_file), str(frame_file)],
-                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr[-2000:]
-    res = json.loads(out.stdout.strip().splitlines()[-1])
-    require(res["ok"], res["why"])
-    assert res["info"]["variant"] == "scalar_rgb"
-    child = np.load(frame_file)
+    res, child = _render_in_scalar_child(scene, tmp_path)
     g = oracle_render(scene)
     cov = int(np.count_nonzero((child["mask"] > 0) != (g.aovs["mask"] > 0)))
     m = (child["mask"] > 0) & (g.aovs["mask"] > 0)
@@ -1003,16 +1000,7 @@ def test_scalar_rgb_spot_shadows_in_a_child_process(available: MitsubaRenderer, 
     Python BSDF). Measured: 0 coverage px, the same 1 px as llvm differs (max abs 0.216),
     every other pixel max abs 1.9e-5."""
     scene = load_scene("shadow_spot_exact").scene
-    scene_file, frame_file = tmp_path / "scene.pkl", tmp_path / "frame.npz"
-    scene_file.write_bytes(pickle.dumps(scene))
-    env = dict(os.environ, GFX_ORACLE_MITSUBA_VARIANT="scalar_rgb")
-    out = subprocess.run([sys.executable, "-c", _CHILD_SCRIPT, str(scene_file), str(frame_file)],
-                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr[-2000:]
-    res = json.loads(out.stdout.strip().splitlines()[-1])
-    require(res["ok"], res["why"])
-    assert res["info"]["variant"] == "scalar_rgb"
-    child = np.load(frame_file)
+    res, child = _render_in_scalar_child(scene, tmp_path)
     g = oracle_render(scene)
     err = np.abs(child["color"] - g.color).max(axis=-1)
     n_big = int(np.count_nonzero(err > 1e-3))
