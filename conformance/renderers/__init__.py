@@ -15,8 +15,8 @@ from conformance.renderers.base import Renderer, RendererUnavailable
 
 BUILTIN = {
     "oracle": "conformance.renderers.oracle_renderer:OracleRenderer",
-    "pyrender": "conformance.renderers.pyrender_renderer:PyrenderRenderer",
-    "mitsuba": "conformance.renderers.mitsuba_renderer:MitsubaRenderer",
+    "pyrender": "conformance.renderers.pyrender:PyrenderRenderer",
+    "mitsuba": "conformance.renderers.mitsuba:MitsubaRenderer",
 }
 ENTRY_POINT_GROUP = "gfx_oracle.renderers"
 CMD_PREFIX = "cmd:"

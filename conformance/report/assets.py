@@ -1,8 +1,8 @@
 """The images of one scene page (run in worker processes by :func:`conformance.report.build`).
 
 Per renderer with a saved frame: its image, the error heat map ``|renderer - golden|``,
-the FLIP map (:func:`conformance.metrics.flip`, LDR on sRGB), the dEQP-style coverage
-error mask (:func:`conformance.metrics.coverage_compare`), a relative depth error map when
+the FLIP map (:func:`conformance.judging.metrics.flip`, LDR on sRGB), the dEQP-style coverage
+error mask (:func:`conformance.judging.metrics.coverage_compare`), a relative depth error map when
 the scene checks depth, and for aliasing scenes the aliasing residual; per aliasing scene
 the radially averaged spectra with the golden's null-test floor. Nothing here raises for
 bad input: what cannot be drawn becomes a note on the page.
@@ -106,7 +106,7 @@ def scene_assets(job: dict) -> dict:
 
 
 def _scene(sc: _Scene, job: dict, res: dict) -> None:
-    from conformance import metrics
+    from conformance.judging import metrics
 
     ref = None
     gpath = _frame_path(sc.out, job["scene"], ["golden"])
@@ -203,7 +203,7 @@ def _margin(ae_db: float, floor_db: float) -> str:
 
 
 def _pair(sc: _Scene, spec: str, rs: str, r: dict, fr, ref, a, floor, curves, entry: dict, res: dict) -> None:
-    from conformance import metrics
+    from conformance.judging import metrics
 
     k = sc.k
     if (fr.color.shape[1], fr.color.shape[0]) != sc.size:

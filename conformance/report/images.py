@@ -80,7 +80,7 @@ def finite(a: NDArray, fill: float = 0.0) -> NDArray[np.float64]:
 
 def srgb8(linear: NDArray) -> NDArray[np.uint8]:
     """Linear RGB -> 8-bit sRGB for people (clipped to [0, 1]; NaN shown black)."""
-    from conformance.metrics import srgb_encode
+    from conformance.judging.metrics import srgb_encode
 
     return np.round(srgb_encode(finite(linear)) * 255.0).astype(np.uint8)
 
@@ -106,7 +106,7 @@ def colorbar(cmap: str, width: int = 256, height: int = 1) -> NDArray[np.uint8]:
     return np.repeat(lut(cmap)[np.linspace(0, 255, width).round().astype(int)][None], height, axis=0)
 
 
-#: Colors of :func:`conformance.metrics.coverage_compare`'s error image, for the legend
+#: Colors of :func:`conformance.judging.metrics.coverage_compare`'s error image, for the legend
 #: (the scene page explains each class once, in "How to read this page").
 COVERAGE_LEGEND = [
     ("#ff0000", "missing"),

@@ -6,7 +6,7 @@ oracle function that bug lives in for the duration of ``render()`` (and restorin
 after), or by rebuilding the part of the scene the bug is in (the Rodrigues sign, the
 CSG union, per-face normals). ``tests/conformance/test_mutants.py`` runs them through
 :func:`conformance.runner.run` on the canonical scenes that should catch them, asserts
-the verdict ``fail`` and that :func:`conformance.attribution.attribute` names the stage
+the verdict ``fail`` and that :func:`conformance.judging.attribution.attribute` names the stage
 the bug is in, and prints the suite's detection rate.
 
 Each mutant's ``name`` is ``"oracle"``: the scene checks that apply to it are the
@@ -71,7 +71,7 @@ class Mutant(Renderer):
     capabilities: ClassVar[frozenset[str]] = ORACLE_CAPABILITIES
     #: What is wrong, in one sentence.
     bug: ClassVar[str] = ""
-    #: The pipeline stage :func:`conformance.attribution.attribute` must name.
+    #: The pipeline stage :func:`conformance.judging.attribution.attribute` must name.
     stage: ClassVar[str] = ""
     #: Canonical scenes that should fail this mutant (the test runs these).
     catches: ClassVar[tuple[str, ...]] = ()

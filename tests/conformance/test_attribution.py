@@ -1,4 +1,4 @@
-"""conformance.attribution on synthetic cases: known faults must be named, nothing else."""
+"""conformance.judging.attribution on synthetic cases: known faults must be named, nothing else."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import mutants as M
 import numpy as np
 import pytest
 
-from conformance import attribution, golden
+from conformance.judging import attribution, golden
 from conformance.scene import load_scene, parse_scene
 from oracle.pipeline import render
 from oracle.scene import Frame

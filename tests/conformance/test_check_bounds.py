@@ -43,8 +43,8 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from conformance import metrics
 from conformance.golden import load_golden
+from conformance.judging import metrics
 from conformance.scene import Check, SceneFile, load_scene
 from oracle import envmap
 from oracle import shadow as sh

@@ -1,4 +1,4 @@
-"""Image metrics (conformance.metrics) against independent facts.
+"""Image metrics (conformance.judging.metrics) against independent facts.
 
 Expected values come from closed forms (PSNR, relMSE, IoU, the SFR of a perfect step and
 of a box filter, the RMS of a cosine), from an independent implementation (Wang et al.'s
@@ -20,7 +20,7 @@ from scipy.ndimage import gaussian_filter
 from scipy.stats import norm
 from skimage.metrics import structural_similarity
 
-from conformance import metrics as M
+from conformance.judging import metrics as M
 from oracle.raster import analytic_coverage, coverage_mask
 
 N = 128  # image size for the spectral tests (seconds, not minutes)

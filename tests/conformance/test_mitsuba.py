@@ -23,12 +23,12 @@ import pytest
 from skimage.metrics import structural_similarity
 from strict import require  # tests/strict.py (tests/ has no __init__.py)
 
-from conformance.metrics import shadow_iou
+from conformance.judging.metrics import shadow_iou
 from conformance.renderers import mitsuba_renderer as mr
-from conformance.renderers.mitsuba_renderer import MitsubaRenderer
+from conformance.renderers.mitsuba import MitsubaRenderer
 from conformance.runner import reference
 from conformance.scene import load_scene
-from conformance.textures import sky_latlong
+from conformance.scene.textures import sky_latlong
 from oracle import envmap
 from oracle.pipeline import render as oracle_render
 from oracle.primitives import cube, icosphere
@@ -140,7 +140,7 @@ def available(renderer: MitsubaRenderer) -> MitsubaRenderer:
 
 # ---------------------------------------------------------------- no mitsuba needed
 def test_module_import_does_not_import_mitsuba() -> None:
-    code = ("import sys, conformance.renderers.mitsuba_renderer as m; "
+    code = ("import sys, conformance.renderers.mitsuba as m; "
             "r = m.MitsubaRenderer(); print(r.name, 'mitsuba' in sys.modules, "
             "'drjit' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
@@ -150,7 +150,7 @@ def test_module_import_does_not_import_mitsuba() -> None:
 
 def test_without_mitsuba_availability_names_what_to_install() -> None:
     code = ("import json, sys; sys.modules['mitsuba'] = None; sys.modules['drjit'] = None; "
-            "import conformance.renderers.mitsuba_renderer as m; r = m.MitsubaRenderer(); "
+            "import conformance.renderers.mitsuba as m; r = m.MitsubaRenderer(); "
             "print(json.dumps(r.availability()))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
                          text=True, timeout=60, check=True)
@@ -211,7 +211,7 @@ def test_availability_and_info(renderer: MitsubaRenderer) -> None:
 
 
 def test_forced_unknown_variant_is_unavailable_with_a_reason() -> None:
-    code = ("import json, conformance.renderers.mitsuba_renderer as m; r = m.MitsubaRenderer(); "
+    code = ("import json, conformance.renderers.mitsuba as m; r = m.MitsubaRenderer(); "
             "print(json.dumps([r.availability(), r.info()['variant_reason']]))")
     env = dict(os.environ, GFX_ORACLE_MITSUBA_VARIANT="no_such_variant")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
@@ -630,7 +630,7 @@ def test_clamp_to_border_is_not_supported(available: MitsubaRenderer) -> None:
 _CHILD_SCRIPT = """
 import json, pickle, sys, time
 import numpy as np
-from conformance.renderers.mitsuba_renderer import MitsubaRenderer
+from conformance.renderers.mitsuba import MitsubaRenderer
 from conformance.runner import reference
 r = MitsubaRenderer()
 ok, why = r.availability()

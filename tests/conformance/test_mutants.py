@@ -3,7 +3,7 @@
 Every mutant (the oracle with one deliberate bug) runs through :func:`conformance.runner.run`
 on the canonical scenes that should catch it, as any candidate would: one worker process
 per renderer, judged against the goldens by the scenes' checks. Then
-:func:`conformance.attribution.attribute` reads the saved frames
+:func:`conformance.judging.attribution.attribute` reads the saved frames
 (``out/frames/<scene>/<renderer>.npz``: color, depth, mask, as a candidate's) against a
 live oracle render of the scene (goldens carry no AOVs) and must name the stage the bug
 is in. Mutants with a ``hole`` note are the bugs no canonical scene catches today: the
@@ -21,7 +21,7 @@ import mutants as M
 import numpy as np
 import pytest
 
-from conformance import attribution, golden, runner
+from conformance.judging import attribution, golden, runner
 from conformance.scene import load_scene, scene_names, select_scenes
 from oracle.pipeline import render
 

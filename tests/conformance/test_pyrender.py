@@ -26,7 +26,7 @@ from strict import require  # tests/strict.py (tests/ has no __init__.py)
 import oracle.pipeline
 import oracle.texture as oracle_tx
 from conformance.renderers import pyrender_renderer as prr
-from conformance.renderers.pyrender_renderer import PyrenderRenderer
+from conformance.renderers.pyrender import PyrenderRenderer
 from oracle.pipeline import render as oracle_render
 from oracle.primitives import cube, icosphere
 from oracle.scene import Camera, Frame, Material, Mesh, PointLight, Scene, Texture
@@ -505,10 +505,10 @@ def test_llvmpipe_lambda_is_per_quad_with_piecewise_log2(pyr, avail, monkeypatch
     the same with an exact log2 is up to 0.0431 higher, never lower (so lod_slack 0.05);
     the oracle's exact per-pixel lambda differs by -0.28..+0.24 (per-quad derivatives on
     a perspective floor): 1,260 px are outside GL's bounds at the analytic derivative
-    even with the slack, and all are inside conformance.texture_band.lod_interval, whose
+    even with the slack, and all are inside conformance.judging.texture_band.lod_interval, whose
     candidates are the quad differences."""
     require(*avail)
-    from conformance import texture_band as tb
+    from conformance.judging import texture_band as tb
     from conformance.scene import load_scene
 
     sc = load_scene("texture_minification_trilinear").scene
@@ -628,7 +628,7 @@ def test_availability_and_info(pyr, avail):
 
 def test_unavailable_reason_names_what_to_install():
     """A platform that cannot give a context is reported, not raised, with the fix."""
-    code = ("from conformance.renderers.pyrender_renderer import PyrenderRenderer as R;"
+    code = ("from conformance.renderers.pyrender import PyrenderRenderer as R;"
             "ok, why = R().availability(); print(ok); print(why)")
     env = dict(os.environ, PYOPENGL_PLATFORM="no-such-platform")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, text=True,
@@ -643,7 +643,7 @@ def test_unavailable_reason_names_what_to_install():
 FORK_CHILD = """
 import os, numpy as np
 from conformance.renderers.base import RendererUnavailable
-from conformance.renderers.pyrender_renderer import PyrenderRenderer
+from conformance.renderers.pyrender import PyrenderRenderer
 from oracle.scene import Camera, Material, Mesh, Scene
 tri = Mesh("t", [[-0.8, -0.6, 0], [0.7, -0.3, 0], [0.1, 0.75, 0]], [[0, 1, 2]],
            Material(kind="unlit"))
@@ -677,7 +677,7 @@ def test_forked_child_is_unavailable_not_hung(avail):
 
 def test_import_is_lazy():
     """Importing the adapter does not import pyrender (or OpenGL)."""
-    code = ("import sys, conformance.renderers.pyrender_renderer as m;"
+    code = ("import sys, conformance.renderers.pyrender as m;"
             "print(m.PyrenderRenderer.name, 'pyrender' in sys.modules, 'OpenGL' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, text=True,
                          capture_output=True, timeout=60)

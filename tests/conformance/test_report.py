@@ -329,7 +329,7 @@ def test_report_with_real_renderers(tmp_path, page):
 
 def test_speed_page_from_a_sweep(tmp_path):
     from conformance import report, runner
-    from conformance.png import write_png
+    from conformance.report.png import write_png
     from conformance.scene import select_scenes
 
     runner.run(select_scenes(["triangle_coverage"]), ["oracle"], tmp_path)
@@ -350,7 +350,7 @@ from pathlib import Path
 
 import numpy as np
 
-from conformance import metrics, report, runner
+from conformance.judging import metrics, report, runner
 from conformance.scene import select_scenes
 
 if __name__ == "__main__":

@@ -79,7 +79,7 @@ def test_unknown_scene_and_pattern():
 
 
 def test_implicit_expressions_are_data_not_code():
-    from conformance.implicit_expr import ExprError, parse
+    from conformance.scene.implicit_expr import ExprError, parse
 
     f = parse("difference(box([0, 0, 0], [1, 1, 1]), sphere([1, 1, 1], 1))")
     import numpy as np

@@ -1,4 +1,4 @@
-"""The dEQP-style admissible-interval texture check (conformance.texture_band).
+"""The dEQP-style admissible-interval texture check (conformance.judging.texture_band).
 
 Part 1 needs no GL: the band's pieces against brute force, and the band against the
 oracle itself (it must contain the oracle's exact result and reject the oracle one mip
@@ -18,7 +18,7 @@ import pytest
 from strict import require  # tests/strict.py (tests/ has no __init__.py)
 
 import oracle.texture as otx
-from conformance import texture_band as tb
+from conformance.judging import texture_band as tb
 from conformance.scene import load_scene, scene_names
 from oracle.pipeline import render as oracle_render
 from oracle.scene import Camera, Material, Mesh, Scene, Texture
@@ -197,7 +197,7 @@ def test_oracle_nearest_mipmap_with_nearest_mag_is_in_the_band():
 # =========================================================================== 2. pyrender
 @pytest.fixture(scope="module")
 def pyr():
-    from conformance.renderers.pyrender_renderer import PyrenderRenderer
+    from conformance.renderers.pyrender import PyrenderRenderer
 
     r = PyrenderRenderer()
     yield r
@@ -251,7 +251,7 @@ def test_pyrender_textured_blinn_phong_is_inside_the_band(pyr, avail, shading):
     ambient and specular plus the diffuse term): 0 px outside (measured), while the plain
     difference reaches 0.02 (LOD)."""
     require(*avail)
-    from conformance import textures
+    from conformance.scene import textures
 
     img = textures.checker(64, 64, 8, [0.9, 0.8, 0.2], [0.1, 0.2, 0.6])
     tex = Texture("chk", img, min_filter="linear_mipmap_linear", mag_filter="linear", wrap="repeat")

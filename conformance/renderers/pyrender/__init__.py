@@ -45,7 +45,7 @@ this machine; ``shared/notes/renderers.md`` has the first set):
   sizes (8.4e-8) but not for odd ones (a bilinear sample per child texel center: up to
   0.45 off the oracle's area-weighted box). llvmpipe's lambda is per 2x2 quad from
   coarse differences with a piecewise-linear log2 (within GL's interval, not the
-  oracle's exact per-pixel value: ``conformance.texture_band`` checks it), and it
+  oracle's exact per-pixel value: ``conformance.judging.texture_band`` checks it), and it
   switches to magnification at lambda <= 0 even where GL's c = 1/2 rule applies
   (LINEAR mag with NEAREST_MIPMAP_* min). ``bicubic`` and ``ewa`` are not GL filters:
   ``render`` refuses them (and the capabilities lack them, so such scenes are n/a).
@@ -148,7 +148,7 @@ from oracle.scene import DirectionalLight, Frame, Mesh, Scene, SpotLight
 from oracle.shading import face_normals, vertex_normals
 from oracle.surface import triangle_tangents
 
-SHADER_DIR = Path(__file__).resolve().parent / "shaders" / "pyrender"
+SHADER_DIR = Path(__file__).resolve().parent / "shaders"
 
 INSTALL_HINT = (
     "install the Debian packages libegl1 libegl-mesa0 libgl1-mesa-dri (Mesa's EGL and "

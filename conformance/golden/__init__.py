@@ -22,13 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
-from conformance.reference import bandlimited
+from conformance.judging.reference import bandlimited
 from conformance.scene import SceneFile
 from oracle import __version__ as ORACLE_VERSION
 from oracle.pipeline import render
 from oracle.scene import Frame
 
-DEFAULT_DIR = Path(__file__).resolve().parent.parent / "golden"
+DEFAULT_DIR = Path(__file__).resolve().parent.parent.parent / "golden"
 MANIFEST = "manifest.json"
 FORMAT = 1
 
@@ -152,7 +152,7 @@ def regenerate(scenes: list[SceneFile], root: Path | None = None, log=print) -> 
                             "oracle_version": ORACLE_VERSION, "settings": settings(sf)}
         kind = sf.raw.get("reference", "none")
         if kind != "none":
-            # the band-limited reference beside the like-for-like golden (conformance.reference)
+            # the band-limited reference beside the like-for-like golden (conformance.judging.reference)
             ref_data = frame_bytes(bandlimited(sf.scene, kind))
             ref_sha = hashlib.sha256(ref_data).hexdigest()
             ref_name = f"{sf.name}.ref.{ref_sha[:12]}.npz"

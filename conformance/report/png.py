@@ -42,6 +42,6 @@ def write_png(path: Path, img: NDArray) -> None:
 
 def to_srgb8(linear: NDArray) -> NDArray[np.uint8]:
     """Linear float RGB -> sRGB-encoded 8-bit, for people to look at."""
-    from conformance.metrics import srgb_encode
+    from conformance.judging.metrics import srgb_encode
 
     return np.round(srgb_encode(linear) * 255.0).astype(np.uint8)

@@ -64,7 +64,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from conformance import metrics
+from conformance.judging import metrics
 from oracle import camera as cam
 from oracle import texture as tx
 from oracle.interpolate import perspective_correct, perspective_correct_derivatives

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from conformance import textures
+from conformance.scene import textures
 from oracle import primitives
 from oracle import scene as osc
 from oracle.transform import compose, rodrigues, rotate_x, rotate_y, rotate_z, scale, translate
@@ -28,7 +28,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-SCENES_DIR = Path(__file__).parent / "scenes"
+SCENES_DIR = Path(__file__).parent.parent / "scenes"
 
 
 class SceneError(ValueError):
@@ -82,7 +82,7 @@ _MESH = {
     "segments": F("int", 32, lo=1, hi=1024, doc="grid: quads per side"),
     "displace": F("str", None, doc="a height texture (red channel) moving vertices along normals"),
     "displace_scale": F("float", 0.1, lo=-100.0, hi=100.0),
-    "implicit": F("str", None, doc="implicit: an expression over oracle.implicit (see conformance/implicit_expr.py)"),
+    "implicit": F("str", None, doc="implicit: an expression over oracle.implicit (conformance/scene/implicit_expr.py)"),
     "bounds": F("matrix", None, doc="implicit: [[xmin, ymin, zmin], [xmax, ymax, zmax]] meshed by marching cubes"),
     "resolution": F("int", 64, lo=4, hi=256, doc="implicit: grid points per axis"),
     "positions": F("matrix", doc="triangles: (N, 3) vertex positions"),
@@ -409,7 +409,7 @@ def _light(lt: dict[str, Any], v: _Validator, path: str):
 
 
 def _implicit_mesh(m: dict[str, Any], v: _Validator, path: str):
-    from conformance.implicit_expr import ExprError, parse
+    from conformance.scene.implicit_expr import ExprError, parse
     from oracle.implicit import marching_cubes
 
     if m["implicit"] is None or m["bounds"] is None:

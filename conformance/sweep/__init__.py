@@ -10,7 +10,7 @@ Ladders (each scene is changed programmatically with ``dataclasses.replace``; no
 ``coverage``
     jaggies / Siemens star / slivers with ``samples`` = point, msaa2..16, ssaa2/4/8 and
     analytic (exact area per pixel, the box-filtered limit), scored
-    by AE (:func:`conformance.metrics.aliasing_energy`, dB) against a band-limited
+    by AE (:func:`conformance.judging.metrics.aliasing_energy`, dB) against a band-limited
     reference: for flat-colored single-color scenes the exact area coverage of every
     triangle on an ``f``-times finer grid (:func:`exact_coverage`, the infinite-sample
     box integral of each fine pixel) downsampled with a Lanczos-3 kernel
@@ -91,7 +91,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from conformance import metrics
+from conformance.judging import metrics
 from conformance.scene import SceneError, SceneFile, load_scene, scene_names
 from oracle import camera as cam
 from oracle.raster import analytic_coverage_fast
@@ -638,7 +638,7 @@ def lipschitz_bound(expr: str, bounds: NDArray, eye: NDArray) -> float | None:
 
 def implicit_surface(sf: SceneFile) -> ImplicitSurface:
     """The implicit mesh of a scene (its first mesh with ``primitive = "implicit"``)."""
-    from conformance.implicit_expr import parse
+    from conformance.scene.implicit_expr import parse
 
     raw = next((m for m in sf.raw.get("meshes", []) if m.get("primitive") == "implicit"), None)
     if raw is None or len(sf.scene.meshes) != 1:

@@ -26,7 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from conformance import golden, metrics
+from conformance import golden
+from conformance.judging import metrics
 from conformance.scene import SceneFile
 from oracle import __version__
 from oracle.pipeline import render as oracle_render
@@ -50,7 +51,7 @@ class Result:
     passes: list[str] = field(default_factory=list)
     work: dict[str, int] = field(default_factory=dict)
     #: For a fail: the pipeline stages the difference is attributed to, most pixels first
-    #: (conformance.attribution; "unattributed" when nothing explains it).
+    #: (conformance.judging.attribution; "unattributed" when nothing explains it).
     stages: list[str] = field(default_factory=list)
     #: ... and the findings behind them: stage, hypothesis, pixels, message, values.
     findings: list[dict[str, Any]] = field(default_factory=list)
@@ -226,7 +227,7 @@ def judge(sf: SceneFile, renderer: str, frame: Frame, ref: Frame) -> tuple[str, 
     """Metrics against the reference and the scene's checks -> (verdict, metrics, thresholds, message)."""
     m, _ = metrics.compare(frame, ref)
     if any(mesh.material.texture is not None for mesh in sf.scene.meshes):
-        from conformance import texture_band  # scipy.ndimage; only textured scenes import it
+        from conformance.judging import texture_band  # scipy.ndimage; only textured scenes import it
 
         band, _why = texture_band.band_metrics(sf.scene, frame)
         m.update(band)
@@ -285,7 +286,7 @@ class Progress:
 def git_commit() -> str:
     try:
         return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              cwd=Path(__file__).parent, timeout=5).stdout.strip() or "unknown"
+                              cwd=Path(__file__).parent.parent, timeout=5).stdout.strip() or "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
 
@@ -422,10 +423,10 @@ def _pair(w: Worker, spec: str, sf: SceneFile, ref: tuple[Frame, str], out: Path
 
 
 def _attribute(sf: SceneFile, frame: Frame, ref: Frame, msg: str) -> tuple[list[str], list[dict], str]:
-    """Which pipeline stage a failing frame is wrong in (conformance.attribution), from a live
+    """Which pipeline stage a failing frame is wrong in (conformance.judging.attribution), from a live
     oracle render: goldens keep no AOVs (face_id, bary, uv, ...), attribution needs them.
     Advice only: if attribution itself fails, the verdict stands and the message says so."""
-    from conformance import attribution
+    from conformance.judging import attribution
 
     try:
         live = ref if "face_id" in ref.aovs else oracle_render(sf.scene)
