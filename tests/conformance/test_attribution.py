@@ -8,7 +8,8 @@ import mutants as M
 import numpy as np
 import pytest
 
-from conformance.judging import attribution, golden
+from conformance import golden
+from conformance.judging import attribution
 from conformance.scene import load_scene, parse_scene
 from oracle.pipeline import render
 from oracle.scene import Frame

@@ -24,7 +24,7 @@ from skimage.metrics import structural_similarity
 from strict import require  # tests/strict.py (tests/ has no __init__.py)
 
 from conformance.judging.metrics import shadow_iou
-from conformance.renderers import mitsuba_renderer as mr
+from conformance.renderers import mitsuba as mr
 from conformance.renderers.mitsuba import MitsubaRenderer
 from conformance.runner import reference
 from conformance.scene import load_scene

@@ -21,7 +21,8 @@ import mutants as M
 import numpy as np
 import pytest
 
-from conformance.judging import attribution, golden, runner
+from conformance import golden, runner
+from conformance.judging import attribution
 from conformance.scene import load_scene, scene_names, select_scenes
 from oracle.pipeline import render
 

@@ -25,7 +25,7 @@ from strict import require  # tests/strict.py (tests/ has no __init__.py)
 
 import oracle.pipeline
 import oracle.texture as oracle_tx
-from conformance.renderers import pyrender_renderer as prr
+from conformance.renderers import pyrender as prr
 from conformance.renderers.pyrender import PyrenderRenderer
 from oracle.pipeline import render as oracle_render
 from oracle.primitives import cube, icosphere
@@ -860,7 +860,7 @@ def test_cube_envmap_differs_only_on_ties(pyr, avail):
 # ---------------------------------------------------------------- 7. shadow maps
 def test_light_matrix_is_the_oracles():
     """The adapter's GL light matrices (gluLookAt, glOrtho, gluPerspective written out in
-    pyrender_renderer.light_view_projection) are the oracle's light_matrix up to its
+    conformance.renderers.pyrender.light_view_projection) are the oracle's light_matrix up to its
     mirrored z, diag(1, 1, -1, 1): same window x, y and depth (z_ndc + 1) / 2 = (1 - z') / 2.
     Cases: the library's directional and spot lights, a light straight down (up = +z)."""
     from conformance.scene import load_scene

@@ -350,7 +350,8 @@ from pathlib import Path
 
 import numpy as np
 
-from conformance.judging import metrics, report, runner
+from conformance import report, runner
+from conformance.judging import metrics
 from conformance.scene import select_scenes
 
 if __name__ == "__main__":
