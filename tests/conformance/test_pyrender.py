@@ -27,6 +27,9 @@ import oracle.pipeline
 import oracle.texture as oracle_tx
 from conformance.renderers import pyrender as prr
 from conformance.renderers.pyrender import PyrenderRenderer
+from conformance.renderers.pyrender import context as prc
+from conformance.renderers.pyrender import limits as prl
+from conformance.renderers.pyrender import shadow_pass as prs
 from oracle.pipeline import render as oracle_render
 from oracle.primitives import cube, icosphere
 from oracle.scene import Camera, Frame, Material, Mesh, PointLight, Scene, Texture
@@ -183,7 +186,9 @@ def test_without_y_flip_edges_go_the_other_way(pyr, avail, samples, monkeypatch)
     is upside down in image terms. Measured: 112 px (point, grid) and 160 px (msaa4,
     cube) differ; mirrored, 0."""
     require(*avail)
-    monkeypatch.setattr(prr, "Y_FLIP", np.eye(4))
+    from conformance.renderers.pyrender import gl_renderer
+
+    monkeypatch.setattr(gl_renderer, "Y_FLIP", np.eye(4))
     scene = (grid_scene("point", 1 / 2, 4) if samples == "point" else
              Scene("cube", 128, 128, CUBE_CAMERA, (rgb_cube_mesh(CUBE_MODEL),),
                    samples="msaa4"))
@@ -466,8 +471,8 @@ def test_uploaded_levels_are_the_oracles_pyramid(pyr, avail):
     from OpenGL import GL
 
     rng = np.random.default_rng(11)
-    with prr._LOCK:
-        osr = prr._shared_offscreen(8, 8)
+    with prc.LOCK:
+        osr = prc.shared_offscreen(8, 8)
         osr._platform.make_current()
         r = osr._renderer
         for h, w in ((256, 256), (7, 13)):
@@ -696,7 +701,7 @@ def test_capabilities_are_the_tested_ones(pyr, avail):
         "light.spot", "light.directional", "ao_map", "normal_map", "bump",
         "envmap.latlong", "envmap.sphere", "envmap.cube", "shadow_map", "ssaa"})
     require(*avail)
-    aniso = prr._gl_texture_limits()["anisotropic"]
+    aniso = prl.gl_texture_limits()["anisotropic"]
     assert pyr.capabilities == PyrenderRenderer.capabilities | ({"texture.anisotropic"} if aniso else set())
     assert not {"texture.bicubic", "texture.ewa"} & pyr.capabilities
 
@@ -713,15 +718,15 @@ def test_one_context_shared_resized_and_recreated(pyr, avail):
     other = PyrenderRenderer()
     a = pyr.render(small)
     b = other.render(big)
-    osr = prr._SHARED["osr"]
+    osr = prc.SHARED["osr"]
     c = pyr.render(small)
-    assert prr._SHARED["osr"] is osr  # one renderer, resized
+    assert prc.SHARED["osr"] is osr  # one renderer, resized
     assert a.color.shape == (48, 64, 3) and b.color.shape == (80, 100, 3)
     assert np.array_equal(a.color, c.color)
     other.close()
-    assert "osr" not in prr._SHARED
+    assert "osr" not in prc.SHARED
     d = pyr.render(small)
-    assert prr._SHARED["osr"] is not osr
+    assert prc.SHARED["osr"] is not osr
     assert np.array_equal(a.color, d.color) and np.array_equal(a.depth, d.depth)
     assert mask_diff(a, oracle_render(small)) == 0
 
@@ -874,7 +879,7 @@ def test_light_matrix_is_the_oracles():
                          shadow=Shadow(near=0.5, far=6.0))]
     for light in lights:
         mirror = np.diag([1.0, 1.0, -1.0, 1.0])
-        assert np.allclose(mirror @ prr.light_view_projection(light), light_matrix(light),
+        assert np.allclose(mirror @ prs.light_view_projection(light), light_matrix(light),
                            rtol=0, atol=1e-12), light
 
 
@@ -966,7 +971,7 @@ def test_outside_the_map_is_lit(pyr, avail):
 
 def _capture_shadow_maps(monkeypatch) -> list[np.ndarray]:
     """Wrap the renderer's shadow pass so that each render's map texture is read back."""
-    cls = prr._renderer_class()
+    from conformance.renderers.pyrender.gl_renderer import OracleGLRenderer as cls
     maps: list[np.ndarray] = []
     original = cls._oracle_shadow_pass
 
@@ -1110,7 +1115,7 @@ def _gl_int(name: str) -> list[int]:
     """glGetIntegerv of the shared context, straight from PyOpenGL (not the adapter's cache)."""
     from OpenGL import GL
 
-    prr._shared_offscreen(8, 8)._platform.make_current()
+    prc.shared_offscreen(8, 8)._platform.make_current()
     return [int(v) for v in np.asarray(GL.glGetIntegerv(getattr(GL, name))).ravel()]
 
 
@@ -1126,7 +1131,7 @@ def _strip_scene(width: int, height: int, samples: str) -> Scene:
 
 def _forbid_allocation(monkeypatch) -> None:
     """Any framebuffer or shadow-pass allocation fails the test: the limits must be checked first."""
-    cls = prr._renderer_class()
+    from conformance.renderers.pyrender.gl_renderer import OracleGLRenderer as cls
 
     def allocated(*args, **kwargs):
         raise AssertionError("the adapter allocated GL targets for a scene beyond the GL's limits")
@@ -1169,7 +1174,7 @@ def test_shadow_maps_beyond_the_gl_texture_limit_are_a_value_error(pyr, avail, m
 
     limit = min(_gl_int("GL_MAX_TEXTURE_SIZE")[0], _gl_int("GL_MAX_RENDERBUFFER_SIZE")[0])
     n = limit // 8192 + 1
-    require(n <= prr.MAX_SHADOW_MAPS, f"GL_MAX_TEXTURE_SIZE {limit} holds {prr.MAX_SHADOW_MAPS} 8192^2 maps")
+    require(n <= prs.MAX_SHADOW_MAPS, f"GL_MAX_TEXTURE_SIZE {limit} holds {prs.MAX_SHADOW_MAPS} 8192^2 maps")
     light = SpotLight([0.0, 3.0, 0.0], [0.0, 0.0, 0.0], [1.0] * 3, shadow=Shadow(size=8192))
     sc = dataclasses.replace(_strip_scene(8, 8, "point"), lights=(light,) * n)
     with monkeypatch.context() as m:
@@ -1190,7 +1195,7 @@ def test_check_sizes_against_each_gl_limit():
     limits = {"max_renderbuffer_size": 64, "max_texture_size": 56, "max_viewport_dims": (48, 40)}
 
     def check(sc: Scene, grid: int = 1, samples: int = 1, **overrides) -> None:
-        prr._check_sizes(sc, grid, samples, prr._shadow_plan(sc), {**limits, **overrides})
+        prl.check_sizes(sc, grid, samples, prs.shadow_plan(sc), {**limits, **overrides})
 
     check(_strip_scene(48, 40, "point"))
     for w, h in ((49, 40), (48, 41)):

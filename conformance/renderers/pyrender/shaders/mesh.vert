@@ -30,7 +30,7 @@ layout(location = COLOR_0_LOC) in vec4 color_0;
 layout(location = INST_M_LOC) in mat4 inst_m;
 
 // Set by pyrender: model pose, view, projection (mirrored in y by the adapter so that
-// framebuffer memory row 0 is the image's top row; see Y_FLIP in pyrender_renderer.py).
+// framebuffer memory row 0 is the image's top row; see Y_FLIP in gl_renderer.py).
 uniform mat4 M;
 uniform mat4 V;
 uniform mat4 P;
