@@ -27,7 +27,7 @@ def _env():
 
 def test_crashing_leaking_and_huge_candidates_are_errors_and_the_run_goes_on(tmp_path, monkeypatch):
     monkeypatch.setenv("GFX_ORACLE_WORKER_MEMORY_GB", "2")
-    monkeypatch.setattr(runner, "MEMORY_LIMIT", 2 * 2**30)
+    monkeypatch.setattr(runner.worker, "MEMORY_LIMIT", 2 * 2**30)
     specs = ["candidates:Segfaults", "candidates:LeaksMemory", "candidates:HugeImage", "candidates:NegativeColors",
              "candidates:Good"]
     t0 = time.monotonic()
