@@ -24,14 +24,18 @@ from skimage.metrics import structural_similarity
 from strict import require  # tests/strict.py (tests/ has no __init__.py)
 
 from conformance.judging.metrics import shadow_iou
-from conformance.renderers import mitsuba as mr
 from conformance.renderers.mitsuba import MitsubaRenderer
+from conformance.renderers.mitsuba import gouraud as mgo
+from conformance.renderers.mitsuba import scene_build as msb
+from conformance.renderers.mitsuba import textures as mtx
+from conformance.renderers.mitsuba import variant as mva
 from conformance.runner import reference
 from conformance.scene import load_scene
 from conformance.scene.textures import sky_latlong
 from oracle import envmap
 from oracle.pipeline import render as oracle_render
 from oracle.primitives import cube, icosphere
+from oracle.raster import sample_offsets
 from oracle.scene import (
     Camera,
     DirectionalLight,
@@ -177,7 +181,7 @@ def test_capabilities_are_the_documented_names() -> None:
 
 
 def test_find_libllvm19_matches_the_variant_decision() -> None:
-    lib = mr.find_libllvm19()
+    lib = mva.find_libllvm19()
     if lib is not None:
         assert "19" in os.path.basename(lib) and os.path.isfile(lib)
 
@@ -195,10 +199,10 @@ def test_availability_and_info(renderer: MitsubaRenderer) -> None:
     assert info["drjit"] == drjit.__version__
     assert info["variant"] == mitsuba.variant()
     assert info["variant_reason"]
-    forced = os.environ.get(mr.VARIANT_ENV)
+    forced = os.environ.get(mva.VARIANT_ENV)
     if forced:
-        assert info["variant"] == forced and mr.VARIANT_ENV in info["variant_reason"]
-    elif mr.find_libllvm19() is not None:
+        assert info["variant"] == forced and mva.VARIANT_ENV in info["variant_reason"]
+    elif mva.find_libllvm19() is not None:
         # this machine: Debian libllvm19 is installed, so llvm_ad_rgb
         assert info["variant"] == "llvm_ad_rgb"
         assert info["libllvm"] in info["variant_reason"]
@@ -755,9 +759,9 @@ def test_spot_emitter_with_beam_width_at_the_cutoff_is_a_hard_cone(available: Mi
     """Mitsuba's spot ramps linearly from ``beam_width`` to ``cutoff_angle``; the adapter sets
     both to the cutoff, which leaves the oracle's hard cone (OpenGL 2.1 spot, exponent 0):
     the emitter's own weight times r^2 is 1 up to 1e-4 degrees inside the cone, 0 beyond."""
-    mi, dr = mr._import_mitsuba()
+    mi, dr = mva.import_mitsuba()
     spot = SpotLight([0.0, 0.0, 0.0], [0.0, 0.0, 5.0], [1.0, 2.0, 3.0], cutoff=math.radians(40.0))
-    em = mi.load_dict(mr._emitter(mi, spot))
+    em = mi.load_dict(msb.light_emitter(mi, spot))
     deg = np.array([0.0, 10.0, 30.0, 39.9, 39.9999, 40.0001, 40.1, 60.0])
     it = dr.zeros(mi.Interaction3f, len(deg))
     a = np.radians(deg)
@@ -887,11 +891,11 @@ def test_shadow_maps_and_solid_textures_are_not_applicable(available: MitsubaRen
 
 def test_envmap_emitter_lookup_equals_the_oracle_latlong_lookup(available: MitsubaRenderer) -> None:
     """Mitsuba's own ``envmap`` emitter (its lat-long mapping and bilinear filter) on the
-    re-laid-out image (:func:`mr.latlong_for_mitsuba`) against oracle.envmap.latlong_lookup,
+    re-laid-out image (:func:`mtx.latlong_for_mitsuba`) against oracle.envmap.latlong_lookup,
     for random images (odd and even widths, 1-texel axes) and 20,000 random directions plus
     near-pole and seam directions. Measured: max abs 1.4e-6 (float32). Not at the exact
     poles (x = z = 0): there the oracle sets u = 1/2 and Mitsuba's atan2(-0, 0) gives u = 0."""
-    mi, dr = mr._import_mitsuba()
+    mi, dr = mva.import_mitsuba()
     rng = np.random.default_rng(5)
     d = np.concatenate([rng.normal(size=(20000, 3)),
                         [[1e-7, 1, 0], [0, -1, 1e-7], [0, 0, 1], [0, 0, -1], [1e-4, 1, 0], [-1e-9, 0.3, 1]]])
@@ -901,7 +905,7 @@ def test_envmap_emitter_lookup_equals_the_oracle_latlong_lookup(available: Mitsu
     errs = []
     for shape in [(5, 7), (4, 8), (3, 1), (1, 2)]:
         img = rng.random(shape + (3,))
-        em = available._envmap(mi, EnvironmentMap("rnd", "latlong", img))
+        em = mtx.environment_emitter(mi, EnvironmentMap("rnd", "latlong", img))
         got = np.array(em.eval(si)).T
         errs.append(float(np.abs(got - envmap.latlong_lookup(img, d)).max()))
     report("envmap emitter vs latlong_lookup", max_abs=max(errs))
@@ -912,11 +916,11 @@ def test_latlong_for_mitsuba_layout() -> None:
     """Rows at odd multiples of 1/2H are the image's, even ones the midpoints, the poles the
     edge rows (no mitsuba needed)."""
     img = np.arange(2 * 3 * 3, dtype=float).reshape(2, 3, 3)
-    out = mr.latlong_for_mitsuba(img)
+    out = mtx.latlong_for_mitsuba(img)
     assert out.shape == (5, 3, 3)
     assert np.array_equal(out[[0, 1, 3, 4]], img[[0, 0, 1, 1]])
     assert np.array_equal(out[2], 0.5 * (img[0] + img[1]))
-    assert mr.latlong_for_mitsuba(img[:, :1]).shape == (5, 2, 3)
+    assert mtx.latlong_for_mitsuba(img[:, :1]).shape == (5, 2, 3)
 
 
 def test_envmap_latlong_scene(available: MitsubaRenderer) -> None:
@@ -1125,10 +1129,10 @@ def test_moving_the_sensor_equals_rebuilding_the_scene(available: MitsubaRendere
     differ (the edges of a lit sphere and a two-light scene move between them)."""
     r = MitsubaRenderer(integrator)
     assert r.availability() == (True, "")
-    mi, _ = mr._import_mitsuba()
+    mi, _ = mva.import_mitsuba()
     lights = (PointLight([2.0, 2.5, 3.0], [12.0] * 3), PointLight([-2.0, 1.0, 2.0], [4.0] * 3))
     sc = dataclasses.replace(sphere_scene(24, kind, subdivisions=2, lights=lights), samples=samples)
-    offsets = mr.sample_offsets(samples)
+    offsets = sample_offsets(samples)
     once = r._prepare(mi, sc, r.integrator, offsets[0], center=samples.startswith("msaa"))
     images = []
     for off in offsets:
@@ -1193,7 +1197,7 @@ GOURAUD_CASES = {
 
 @pytest.mark.parametrize("case", sorted(GOURAUD_CASES))
 def test_gouraud_vertex_colors_are_the_closed_form_blinn_phong(case: str) -> None:
-    """:func:`mr.gouraud_colors` (the adapter's own per-vertex lighting: Mitsuba only
+    """:func:`mgo.gouraud_colors` (the adapter's own per-vertex lighting: Mitsuba only
     interpolates its output) against the seed's formula evaluated by hand for point, spot
     (inside and outside the hard cone), directional lights, the specular gate and v + l = 0;
     each case's geometry is in ``GOURAUD_CASES``."""
@@ -1204,7 +1208,7 @@ def test_gouraud_vertex_colors_are_the_closed_form_blinn_phong(case: str) -> Non
     scene = Scene("g", 4, 4, cam, (), lights=lights, ambient=[2.0] * 3)
     n = np.array(normals, dtype=np.float64)
     n /= np.linalg.norm(n, axis=1, keepdims=True)
-    got = mr.gouraud_colors(scene, mat, np.array(pos, dtype=np.float64), n)
+    got = mgo.gouraud_colors(scene, mat, np.array(pos, dtype=np.float64), n)
     expect = np.array([np.broadcast_to(e, (3,)) for e in expect])
     assert np.allclose(got, expect, rtol=0, atol=1e-12), got - expect
 
@@ -1221,7 +1225,7 @@ def test_gouraud_spot_cone_and_two_lights_sum() -> None:
     scene = Scene("g", 4, 4, Camera(eye=[0.0, 0.0, 50.0], target=[0.0, 0.0, 0.0], up=[0.0, 1.0, 0.0]), (),
                   lights=lights, ambient=[2.0] * 3)
     pos = np.array([[1.5, 0.0, 0.0], [2.0, 0.0, 0.0], [3.0, 0.0, 0.0]])
-    got = mr.gouraud_colors(scene, mat, pos, np.tile([0.0, 0.0, 1.0], (3, 1)))
+    got = mgo.gouraud_colors(scene, mat, pos, np.tile([0.0, 0.0, 1.0], (3, 1)))
     directional = 0.2 + 2 * 0.8 * KD
     assert np.allclose(got, [directional + 0.64 * 0.8 * KD, directional, directional], rtol=0, atol=1e-12)
 
@@ -1229,7 +1233,7 @@ def test_gouraud_spot_cone_and_two_lights_sum() -> None:
 def test_gouraud_interpolates_vertex_colors_with_mitsubas_barycentrics(available: MitsubaRenderer) -> None:
     """A screen-parallel triangle (orthographic: perspective-correct = affine) with three
     different vertex normals: each pixel is the barycentric mix of the three closed-form vertex
-    colors (:func:`mr.gouraud_colors`), computed here from the pixel centers. Then the
+    colors (:func:`mgo.gouraud_colors`), computed here from the pixel centers. Then the
     shading_gouraud scene against the oracle. Measured: 6e-8; scene max abs 9.8e-7."""
     tri = np.array([[0.2, 0.3, 0.0], [7.6, 0.9, 0.0], [2.1, 7.4, 0.0]])
     n = np.array([[0.3, -0.2, 1.0], [-0.4, 0.1, 1.0], [0.0, 0.5, 0.8]])
@@ -1237,7 +1241,7 @@ def test_gouraud_interpolates_vertex_colors_with_mitsubas_barycentrics(available
     mesh = Mesh("tri", tri, [[0, 1, 2]], material=mat, normals=n)
     scene = pixel_scene("orthographic", (mesh,), lights=(PointLight([6.0, 7.0, 3.0], [30.0] * 3),), ambient=1.0)
     f = available.render(scene)
-    vcol = mr.gouraud_colors(scene, mat, tri, n / np.linalg.norm(n, axis=1, keepdims=True))
+    vcol = mgo.gouraud_colors(scene, mat, tri, n / np.linalg.norm(n, axis=1, keepdims=True))
     ys, xs = np.nonzero(f.aovs["mask"][::-1] > 0)
     p = np.stack([xs + 0.5, ys + 0.5], axis=1)
     a, b, c = tri[0, :2], tri[1, :2], tri[2, :2]
