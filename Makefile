@@ -5,9 +5,10 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-# Mesa's software EGL for pyrender; libLLVM 19 for Mitsuba's llvm variant;
-# chromium for the report's browser tests.
-DEB_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 libllvm19 chromium
+# Mesa's software EGL for pyrender; libLLVM 19 for Mitsuba's llvm variant; Mesa's
+# lavapipe Vulkan driver and the Vulkan loader for pygfx (wgpu); chromium for the
+# report's browser tests.
+DEB_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 libllvm19 mesa-vulkan-drivers libvulkan1 chromium
 OUT ?= reports/latest
 JOBS ?= 1
 
@@ -37,7 +38,7 @@ $(STAMP): pyproject.toml examples/mini_raster/pyproject.toml
 	@touch $(STAMP)
 
 run: setup
-	$(BIN)/conformance run --renderer oracle,pyrender,mitsuba,mini --out $(OUT) --jobs $(JOBS); \
+	$(BIN)/conformance run --renderer oracle,pyrender,mitsuba,pygfx,mini --out $(OUT) --jobs $(JOBS); \
 	  status=$$?; \
 	  if $(BIN)/conformance sweep --quick --out $(OUT)/sweep >$(OUT)/sweep.log 2>&1; then \
 	    $(BIN)/conformance report $(OUT) >/dev/null; \

@@ -159,7 +159,7 @@ def parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_list)
     sp = sub.add_parser("run", help="render scenes with renderers and write a report")
     sp.add_argument("--renderer", default="oracle",
-                    help="comma-separated: oracle, pyrender, mitsuba, package.module:Class")
+                    help="comma-separated: oracle, pyrender, mitsuba, pygfx, package.module:Class")
     sp.add_argument("--scene", action="append", help="name, glob or path to a .toml (repeatable)")
     sp.add_argument("--out", default="reports/latest")
     sp.add_argument("--jobs", type=int, default=1, help="renderers run in parallel")

@@ -1,6 +1,6 @@
 """Renderer adapters and how a renderer spec becomes one.
 
-A spec is a built-in name (``oracle``, ``pyrender``, ``mitsuba``), the name of an
+A spec is a built-in name (``oracle``, ``pyrender``, ``mitsuba``, ``pygfx``), the name of an
 installed entry point in the group ``gfx_oracle.renderers``, ``package.module:Class``, or
 ``cmd:<command line>`` for a program speaking the command protocol
 (:mod:`conformance.renderers.command`).
@@ -17,6 +17,7 @@ BUILTIN = {
     "oracle": "conformance.renderers.oracle_renderer:OracleRenderer",
     "pyrender": "conformance.renderers.pyrender:PyrenderRenderer",
     "mitsuba": "conformance.renderers.mitsuba:MitsubaRenderer",
+    "pygfx": "conformance.renderers.pygfx:PygfxRenderer",
 }
 ENTRY_POINT_GROUP = "gfx_oracle.renderers"
 CMD_PREFIX = "cmd:"
