@@ -289,7 +289,8 @@ class PygfxRenderer(Renderer):
     })
     #: What this renderer's raster and output are (docs/RENDERERS.md, pygfx): WebGPU's
     #: framebuffer y points down from the top-left; Vulkan's standard 4x sample positions
-    #: (lavapipe reports standardSampleLocations); float32 vertex math; 8 subpixel bits.
+    #: (both measured: test_pygfx's edge-exact grids); float32 vertex math; llvmpipe's 8
+    #: subpixel bits; rgba32float targets.
     conventions: ClassVar[dict[str, Any]] = {
         "origin": "top-left",
         "sample_positions": "standard",
