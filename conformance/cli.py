@@ -121,9 +121,8 @@ def cmd_sweep(args) -> int:
     print(f"sweep: {len(ok)} points measured, {len(doc['points']) - len(ok)} skipped or failed")
     print(f"results: {out / 'sweep.json'}")
     print(f"tables: {out / 'tables.md'}")
-    for f in doc["plots"]:
-        if f.endswith(".png"):
-            print(f"plot: {f}")
+    for rec in doc["plots"]:
+        print(f"plot: {out / rec['png']}")
     return EXIT_OK
 
 
@@ -170,6 +169,8 @@ def parser() -> argparse.ArgumentParser:
                     help="local (worker processes on this machine, --jobs at a time) or dask://HOST:PORT "
                          "(one task per pair on a dask.distributed cluster)")
     sp.set_defaults(func=cmd_run)
+    from conformance.sweep import REGISTRY as sweep_registry
+
     sp = sub.add_parser("sweep", help="speed-vs-error ladders: time and error per quality setting")
     sp.add_argument("--scene", action="append",
                     help="name or glob of the scenes whose ladders to run (repeatable; default all: jaggies, "
@@ -177,8 +178,7 @@ def parser() -> argparse.ArgumentParser:
                          "the implicit scenes and the precision hard cases)")
     sp.add_argument("--out", default="reports/sweep")
     sp.add_argument("--renderer", default="oracle,pyrender", help="comma-separated renderers, as for run")
-    sp.add_argument("--ladder", help="comma-separated subset of coverage, texture, shadow, precision, sphere_tracing, "
-                         "marching_cubes")
+    sp.add_argument("--ladder", help=f"comma-separated subset of {', '.join(sweep_registry)}")
     sp.add_argument("--repeats", type=int, default=5, help="timed runs per point after one warm-up (>= 5)")
     sp.add_argument("--quick", action="store_true", help="short ladders (a few settings each)")
     sp.set_defaults(func=cmd_sweep)

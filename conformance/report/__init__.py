@@ -407,16 +407,17 @@ def _speed_page(out: Path, tmp: Path, env: Environment) -> None:
     except (OSError, ValueError):
         return
     machine = doc.get("machine") or doc.get("meta", {}).get("machine") or {}
-    from conformance.sweep import LADDERS  # plots are sweep_<ladder>_<family>.png; ladders hold "_"
+    from conformance.sweep import LADDERS
 
     refs = doc.get("references") or {}
     sections: dict[str, list[dict]] = {}
-    for p in sorted(sweep_dir.glob("sweep_*.png")):
-        rest = p.stem.removeprefix("sweep_")
-        ladder = next((x for x in sorted(LADDERS, key=len, reverse=True) if rest.startswith(x + "_")), "other")
-        family = rest.removeprefix(ladder + "_")
+    for rec in sorted(doc.get("plots") or [], key=lambda r: r.get("png", "")):
+        png = rec.get("png") if isinstance(rec, dict) else None
+        if not png or "/" in png or not (sweep_dir / png).is_file():
+            continue
+        ladder, family = str(rec.get("ladder", "other")), str(rec.get("family", ""))
         ref = refs.get(family.removesuffix("_depth"), {})
-        sections.setdefault(ladder, []).append({"src": f"sweep/{p.name}", "name": p.stem,
+        sections.setdefault(ladder, []).append({"src": f"sweep/{png}", "name": png.removesuffix(".png"),
                                                 "reference": ref.get("reference", "")})
     groups = [{"ladder": k, "plots": v} for k, v in sorted(sections.items(), key=lambda kv: (
         LADDERS.index(kv[0]) if kv[0] in LADDERS else len(LADDERS)))]

@@ -335,7 +335,8 @@ def test_speed_page_from_a_sweep(tmp_path):
     runner.run(select_scenes(["triangle_coverage"]), ["oracle"], tmp_path)
     sw = tmp_path / "sweep"
     sw.mkdir()
-    (sw / "sweep.json").write_text(json.dumps({"machine": {"cpus": 2}, "points": []}))
+    (sw / "sweep.json").write_text(json.dumps({"machine": {"cpus": 2}, "points": [], "plots": [
+        {"ladder": "coverage", "family": "jaggies", "png": "sweep_coverage_jaggies.png"}]}))
     write_png(sw / "sweep_coverage_jaggies.png", np.zeros((4, 4, 3), np.uint8))
     (sw / "tables.md").write_text("| ladder | <b>time</b> |\n")
     report.build(tmp_path)

@@ -122,7 +122,7 @@ def test_speed_page_shows_every_ladder_of_the_sweep(full_run, page):
     out, _, _ = full_run
     doc = json.loads((out / "sweep" / "sweep.json").read_text())
     ladders = {p["ladder"] for p in doc["points"]}
-    assert set(sweep.LADDERS) <= ladders  # every ladder of issue 8 ran
+    assert set(sweep.LADDERS) <= ladders  # every ladder of the registry ran
     page.goto(_url(out / "speed.html"))
     srcs = page.eval("[...document.images].filter(i => i.naturalWidth > 0).map(i => i.getAttribute('src'))")
     for ladder in sweep.LADDERS:

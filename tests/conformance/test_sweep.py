@@ -9,6 +9,7 @@ from strict import require  # tests/strict.py (tests/ has no __init__.py)
 from conformance import cli, runner, sweep
 from conformance.scene import load_scene, select_scenes
 from oracle.raster import analytic_coverage
+from oracle.raycast import certified_first_hit, pixel_rays
 
 MSAA = ["point", "msaa2", "msaa4", "msaa8", "msaa16"]
 
@@ -127,7 +128,7 @@ def test_sweep_cli(tmp_path, capsys):
     assert "sweep.json" in capsys.readouterr().out
     pts = json.loads((tmp_path / "sweep.json").read_text())["points"]
     # slivers_point starts two families: the coverage ladder and the raster precision one
-    assert {p["setting"] for p in pts if p["ladder"] == "coverage"} == set(sweep.QUICK["coverage"])
+    assert {p["setting"] for p in pts if p["ladder"] == "coverage"} == set(sweep.REGISTRY["coverage"].quick["coverage"])
     assert {p["setting"] for p in pts if p["ladder"] == "precision"} == {v[1] for v in sweep.RASTER_VARIANTS}
     assert cli.main(["sweep", "--scene", "nosuch*", "--out", str(tmp_path)]) == 2
     assert "matches no scene" in capsys.readouterr().err
@@ -216,12 +217,12 @@ def test_implicit_reference_equals_the_closed_form_ray_intersections():
     reference itself reports uncertain (grazing ones), hit distances agree to 1e-9, and
     the exact first hit lies in the certified interval [lower, t] of every hit."""
     sc = load_scene("implicit_sphere").scene
-    eye, dirs, _ = sweep.pixel_rays(sc)
+    eye, dirs, _ = pixel_rays(sc)
     exact = _ray_sphere(eye, dirs)
     bounds = np.array([[-1.3] * 3, [1.3] * 3])
     for f, lam in ((lambda p: np.sum(p * p, axis=-1) - 1.0, 2 * np.linalg.norm(eye)),
                    (lambda p: np.linalg.norm(p, axis=-1) - 1.0, 1.0)):
-        res = sweep.implicit_reference(f, eye, dirs, bounds, lam)
+        res = certified_first_hit(f, eye, dirs, bounds, lam)
         t = res.t
         assert np.count_nonzero(np.isfinite(t) != np.isfinite(exact)) <= res.uncertain <= 20
         both = np.isfinite(t) & np.isfinite(exact)
@@ -229,9 +230,9 @@ def test_implicit_reference_equals_the_closed_form_ray_intersections():
         assert np.all(res.lower[both] <= exact[both] + 1e-12) and np.all(exact[both] <= t[both] + 1e-12)
     tsf = load_scene("implicit_torus")
     surf = sweep.implicit_surface(tsf)
-    eye, dirs, _ = sweep.pixel_rays(tsf.scene)
+    eye, dirs, _ = pixel_rays(tsf.scene)
     rows = dirs.reshape(160, 160, 3)[[60, 80, 100]].reshape(-1, 3)
-    res = sweep.implicit_reference(surf.f, eye, rows, surf.bounds, surf.lipschitz)
+    res = certified_first_hit(surf.f, eye, rows, surf.bounds, surf.lipschitz)
     t = res.t
     exact = _ray_torus(eye, rows, 1.0, 0.35)
     assert np.isfinite(exact).sum() > 100
@@ -239,82 +240,6 @@ def test_implicit_reference_equals_the_closed_form_ray_intersections():
     both = np.isfinite(t) & np.isfinite(exact)
     assert np.max(np.abs(t[both] - exact[both])) < 1e-7
     assert np.all(res.lower[both] <= exact[both] + 1e-9)
-
-
-def _two_spheres(c1, r1, c2, r2):
-    """SDF of two spheres (Lipschitz 1) and, for rays from o along unit d, the exact first
-    crossing of their union: the smaller entry distance of the two closed-form ray-sphere hits."""
-    def f(p):
-        return np.minimum(np.linalg.norm(p - c1, axis=-1) - r1, np.linalg.norm(p - c2, axis=-1) - r2)
-
-    def first(o, d):
-        return np.minimum(_ray_sphere(o - c1, d, r1), _ray_sphere(o - c2, d, r2))
-
-    return f, first
-
-
-def test_implicit_reference_never_certifies_the_second_crossing_of_a_grazed_ray():
-    """A ray along +z grazes sphere 1 (radius 0.3, axis distance sqrt(r^2 - h^2): a chord of
-    2h = 1e-4 along the ray, centered between two of the march's fine samples, which are
-    3.1e-4 apart) before it crosses sphere 2 (radius 0.5, centered on the axis). The
-    samples show only sphere 2's crossing, at 2.5; the true first hit is sphere 1's, at
-    1.5033 - h (closed form). The reference must report that first crossing or leave the
-    ray's depth uncertified (t - lower above the scoring tolerance); never 2.5 as certain.
-    A march that counted only rays ending without a hit as uncertain (this file's
-    reference until issue 8's review) returned 2.5 with nothing flagged. With the chord
-    over a fine sample the samples find sphere 1's crossing (exact; its certified bound
-    stays wide, the Lipschitz steps crawl near a tangency), and a ray passing sphere 1 at
-    distance 1e-3 gets sphere 2's crossing, certified and exact."""
-    dt, sub = sweep.REFERENCE_DT, sweep.REFERENCE_SUB
-    fine = dt / sub
-    r1, h = 0.3, 5e-5
-    o = np.zeros(3)
-    d = np.array([[0.0, 0.0, 1.0]])
-    bounds = np.array([[-1.0, -1.0, 1.0], [1.0, 1.0, 4.0]])  # box entry at t0 = 1: samples at 1 + k dt / sub
-    cases = {"between samples": 1.0 + 50 * dt + 10.5 * fine, "on a sample": 1.0 + 50 * dt + 10 * fine}
-    for label, tc in cases.items():
-        c1 = np.array([0.0, np.sqrt(r1 * r1 - h * h), tc])
-        f, first = _two_spheres(c1, r1, np.array([0.0, 0.0, 3.0]), 0.5)
-        # the chord's entry, tc - h by construction (the quadratic formula loses ~2e-12 to
-        # cancellation here); the root itself is defined to ~6e-13 (f's rounding over its
-        # slope h / r along the ray), hence tol
-        exact, tol = tc - h, 1e-11
-        assert abs(first(o, d)[0] - exact) < 1e-9  # sphere 1 is the first crossing
-        for steps in (64, sweep.REFERENCE_STEPS):
-            res = sweep.implicit_reference(f, o, d, bounds, 1.0, steps=steps)
-            t, lower = res.t[0], res.lower[0]
-            assert np.isfinite(t) and lower <= exact + tol and exact <= t + tol, (label, steps, t, lower)
-            certified = res.width[0] <= sweep.REFERENCE_DEPTH_TOL
-            assert not (certified and abs(t - 2.5) < 1e-6), (label, steps)
-            if certified:
-                assert abs(t - exact) <= sweep.REFERENCE_DEPTH_TOL + tol
-        if label == "on a sample":  # the samples find sphere 1; its near-tangency leaves t uncertified
-            assert abs(res.t[0] - exact) < tol
-    # sphere 1 passed at 1e-3: no crossing, the reference certifies sphere 2's
-    f, first = _two_spheres(np.array([0.0, r1 + 1e-3, 1.6]), r1, np.array([0.0, 0.0, 3.0]), 0.5)
-    res = sweep.implicit_reference(f, o, d, bounds, 1.0)
-    assert abs(res.t[0] - 2.5) < 1e-12 and res.width[0] <= sweep.REFERENCE_DEPTH_TOL and res.uncertain == 0
-
-
-def test_implicit_reference_certified_hits_are_exact_first_crossings_of_two_spheres():
-    """A fan of rays across two overlapping-in-view spheres, many of them grazing the front
-    one: wherever the reference certifies a hit (t - lower <= tolerance) it is the
-    closed-form first crossing to that tolerance, every exact first hit lies in [lower, t],
-    and hit masks differ only on rays the reference reports uncertain."""
-    c1, c2 = np.array([0.12, 0.0, 2.0]), np.array([0.0, 0.0, 3.0])
-    f, first = _two_spheres(c1, 0.3, c2, 0.5)
-    o = np.zeros(3)
-    ang = np.linspace(-0.25, 0.25, 801)  # through both silhouettes, in the plane y = 0
-    d = np.stack([np.sin(ang), np.zeros_like(ang), np.cos(ang)], axis=1)
-    exact = first(o, d)
-    res = sweep.implicit_reference(f, o, d, np.array([[-1.5, -1.5, 1.0], [1.5, 1.5, 4.0]]), 1.0)
-    hit, ex = np.isfinite(res.t), np.isfinite(exact)
-    assert ex.sum() > 500 and np.count_nonzero(hit != ex) <= res.uncertain
-    both = hit & ex
-    assert np.all(res.lower[both] <= exact[both] + 1e-12) and np.all(exact[both] <= res.t[both] + 1e-12)
-    ok = both & (res.width <= sweep.REFERENCE_DEPTH_TOL)
-    assert ok.sum() > 0.95 * both.sum()
-    assert np.max(np.abs(res.t[ok] - exact[ok])) <= sweep.REFERENCE_DEPTH_TOL + 1e-12
 
 
 def test_lipschitz_bounds_of_the_implicit_scenes():

@@ -17,7 +17,7 @@ MAP = ROOT / "docs" / "FORMULA_MAP.md"
 #: Modules whose every public function must appear in the map.
 MAPPED_MODULES = (
     "vector", "transform", "camera", "raster", "interpolate", "shading", "signal",
-    "texture", "envmap", "surface", "shadow", "implicit", "painter",
+    "texture", "envmap", "surface", "shadow", "implicit", "painter", "raycast",
 )
 HELPERS_HEADING = "Helpers not from the seed"
 #: Sections whose tables are not seed rows (no "#" numbering).
