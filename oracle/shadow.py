@@ -22,6 +22,8 @@ Conventions (DESIGN.md): light window coordinates like the camera's: x right, y 
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -416,7 +418,9 @@ def _edge_ok(val: Array, ex: Array, ey: Array, s: Array) -> Bool:
     return (val > 0) | ((val == 0) & tie)
 
 
-def _woop(o: Array, d: Array, tris: Array, t_min: float, t_max: float) -> tuple[Bool, Array]:
+def _axes(d: Array) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64], Array, Array, Array]:
+    """Woop's per-ray axes and shear: ``kz = argmax |d|`` (the first on ties), ``kx, ky``
+    the next axes, swapped when ``d_kz < 0``; ``S = (d_kx / d_kz, d_ky / d_kz, 1 / d_kz)``."""
     kz = np.argmax(np.abs(d), axis=-1)
     kx = (kz + 1) % 3
     ky = (kx + 1) % 3
@@ -425,18 +429,19 @@ def _woop(o: Array, d: Array, tris: Array, t_min: float, t_max: float) -> tuple[
     kx, ky = np.where(swap, ky, kx), np.where(swap, kx, ky)
     dkx = np.take_along_axis(d, kx[:, None], axis=1)[:, 0]
     dky = np.take_along_axis(d, ky[:, None], axis=1)[:, 0]
-    sx, sy, sz = dkx / dkz, dky / dkz, 1.0 / dkz
+    return kx, ky, kz, dkx / dkz, dky / dkz, 1.0 / dkz
 
-    def shear(v: Array) -> tuple[Array, Array, Array]:
-        rel = v[None, :, :] - o[:, None, :]  # (N, T, 3)
-        vx = np.take_along_axis(rel, kx[:, None, None], axis=2)[..., 0]
-        vy = np.take_along_axis(rel, ky[:, None, None], axis=2)[..., 0]
-        vz = np.take_along_axis(rel, kz[:, None, None], axis=2)[..., 0]
-        return vx - sx[:, None] * vz, vy - sy[:, None] * vz, sz[:, None] * vz
 
-    ax, ay, az = shear(tris[:, 0])
-    bx, by, bz = shear(tris[:, 1])
-    cx, cy, cz = shear(tris[:, 2])
+def _woop_core(rel: list[tuple[Array, Array, Array]], sx: Array, sy: Array, sz: Array,
+               t_min: float, t_max: float | Array) -> tuple[Bool, Array]:
+    """The watertight test from the vertices relative to the ray origin, ``rel[k] =
+    (V_kx - o_kx, V_ky - o_ky, V_kz - o_kz)`` for the vertices A, B, C (any common shape,
+    the shear broadcast against it). One sequence of float operations, shared by the
+    all-pairs form (:func:`ray_triangle_hits`) and the candidate-pair form
+    (:func:`ray_visible`), so both give the same bits for the same (ray, triangle)."""
+    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (
+        (vx - sx * vz, vy - sy * vz, sz * vz) for vx, vy, vz in rel
+    )
     u = cx * by - cy * bx
     v = ax * cy - ay * cx
     w = bx * ay - by * ax
@@ -454,6 +459,209 @@ def _woop(o: Array, d: Array, tris: Array, t_min: float, t_max: float) -> tuple[
     return hit, np.where(hit, t, np.inf)
 
 
+def _woop(o: Array, d: Array, tris: Array, t_min: float, t_max: float) -> tuple[Bool, Array]:
+    kx, ky, kz, sx, sy, sz = _axes(d)
+
+    def rel(v: Array) -> tuple[Array, Array, Array]:
+        r = v[None, :, :] - o[:, None, :]  # (N, T, 3)
+        return tuple(np.take_along_axis(r, k[:, None, None], axis=2)[..., 0] for k in (kx, ky, kz))
+
+    return _woop_core([rel(tris[:, k]) for k in range(3)], sx[:, None], sy[:, None], sz[:, None],
+                      t_min, t_max)
+
+
+class ShadowRayGrid:
+    """Which triangles a shadow ray may hit, from a 2-D grid over the rays' *lines*.
+
+    Every shadow ray of one light lies on a line of a 2-parameter family: parallel to the
+    light's direction (``kind="directional"``: the line's point on the plane through the
+    origin normal to it, in an orthonormal basis ``e1, e2`` of that plane), or through the
+    light's position ``L`` (``kind="point"``: the direction ``w = p - L`` on a cube map, face
+    ``(a, sign)`` of its largest component, coordinates ``(w_b, w_c) / |w_a|`` in
+    [-1, 1]^2). Each triangle is entered in every cell its footprint's bounding box
+    touches: its projected vertices' box (a gnomonic projection maps a triangle in front
+    of the face's plane to the triangle of its projected vertices), grown by a margin;
+    a triangle within ``thr = 1e-3 (1 + max |w|)`` of a face's plane through L is entered
+    in the whole face, and rays from points within ``thr`` of L, or farther than ``1e4 (1 +
+    max |coordinate|)`` from L or the origin (where rounding would outgrow the margins), are
+    tested against every triangle. :meth:`candidates` returns the (ray, triangle) pairs of the ray's cell.
+
+    Why no hit is skipped: when the watertight test reports a hit, the ray's line passes
+    within a few ulps of the triangle's coordinates (the computed edge functions are
+    exact for vertices perturbed by that much), far less than the margins (``1e-7 (1 +
+    max |coordinate|)`` in world units, ``1e-6 (1 + |q|)`` on a cube face), so the line's
+    point lies in the triangle's grown box; and cell indices are monotone in the
+    coordinate, so a point inside a box falls in one of the box's cells.
+    """
+
+    def __init__(self, triangles: Array, kind: str, light: Array) -> None:
+        self.kind, self.light = kind, light
+        self.ntri = len(triangles)
+        self.side = int(min(256, max(1, np.ceil(2.0 * np.sqrt(self.ntri)))))
+        if kind == "directional":
+            d = light / np.linalg.norm(light)
+            a = np.zeros(3)
+            a[int(np.argmin(np.abs(d)))] = 1.0
+            e1 = normalize(np.cross(d, a))
+            self.basis = np.stack([e1, np.cross(d, e1)])
+            q = triangles @ self.basis.T  # (T, 3, 2)
+            self.far = 1e4 * (1.0 + float(np.max(np.abs(triangles))))
+            m = 1e-7 * (1.0 + float(np.max(np.abs(triangles))))
+            lo, hi = q.min(axis=1) - m, q.max(axis=1) + m
+            self.bounds = (lo.min(axis=0), hi.max(axis=0))
+            self._index(np.zeros(self.ntri, np.int64), np.arange(self.ntri), lo, hi, 1)
+            return
+        w = triangles - light  # (T, 3, 3)
+        self.thr = 1e-3 * (1.0 + float(np.max(np.abs(w))))
+        self.far = 1e4 * (1.0 + float(np.max(np.abs(w))))
+        self.bounds = (np.full(2, -1.0), np.full(2, 1.0))
+        faces, tris, los, his = [], [], [], []
+        for f in range(6):
+            ax, sign = f // 2, (1.0 if f % 2 == 0 else -1.0)
+            other = [k for k in range(3) if k != ax]
+            wa = sign * w[..., ax]  # (T, 3)
+            front = wa.min(axis=1) > self.thr
+            near = ~front & (wa.max(axis=1) >= -self.thr)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                q = w[..., other] / wa[..., None]
+            lo, hi = q.min(axis=1), q.max(axis=1)
+            lo = np.where(front[:, None], lo - 1e-6 * (1.0 + np.abs(lo)), -1.0)
+            hi = np.where(front[:, None], hi + 1e-6 * (1.0 + np.abs(hi)), 1.0)
+            keep = (front | near) & np.all((lo <= 1.0) & (hi >= -1.0), axis=1)
+            faces.append(np.full(int(keep.sum()), f))
+            tris.append(np.flatnonzero(keep))
+            los.append(lo[keep])
+            his.append(hi[keep])
+        self._index(np.concatenate(faces), np.concatenate(tris), np.concatenate(los),
+                    np.concatenate(his), 6)
+
+    def _cell(self, q: Array) -> NDArray[np.int64]:
+        """(i, j) grid indices of face coordinates q (..., 2), clamped to the grid."""
+        lo, hi = self.bounds
+        g = self.side
+        ext = np.where(hi > lo, hi - lo, 1.0)
+        return np.clip(np.floor((q - lo) / ext * g), 0, g - 1).astype(np.int64)
+
+    def _index(self, face: NDArray[np.int64], tri: NDArray[np.int64], lo: Array, hi: Array,
+               nfaces: int) -> None:
+        """Cell lists (CSR): the triangles of cell c are ``tri_of[start[c]:start[c + 1]]``."""
+        g = self.side
+        c0, c1 = self._cell(lo), self._cell(hi)
+        nx, ny = c1[:, 0] - c0[:, 0] + 1, c1[:, 1] - c0[:, 1] + 1
+        n = nx * ny
+        k = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+        i = np.repeat(c0[:, 0], n) + k // np.repeat(ny, n)
+        j = np.repeat(c0[:, 1], n) + k % np.repeat(ny, n)
+        cell = (np.repeat(face, n) * g + i) * g + j
+        order = np.argsort(cell, kind="stable")
+        self.tri_of = np.repeat(tri, n)[order]
+        self.start = np.concatenate([[0], np.cumsum(np.bincount(cell, minlength=nfaces * g * g))])
+
+    def candidates(self, o: Array) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """(ray index, triangle index) pairs to test exactly for shadow rays from points o."""
+        g = self.side
+        everything = np.zeros(len(o), dtype=bool)
+        if self.kind == "directional":
+            everything = np.max(np.abs(o), axis=1) > self.far
+            cell = self._cell(o @ self.basis.T)
+            cid = cell[:, 0] * g + cell[:, 1]
+        else:
+            w = o - self.light
+            ax = np.argmax(np.abs(w), axis=1)
+            wa = np.take_along_axis(w, ax[:, None], axis=1)[:, 0]
+            other = np.array([[1, 2], [0, 2], [0, 1]])[ax]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                q = np.take_along_axis(w, other, axis=1) / np.abs(wa)[:, None]
+            everything = (np.abs(wa) <= self.thr) | (np.abs(wa) > self.far)
+            q = np.where(everything[:, None], 0.0, q)
+            cell = self._cell(q)
+            cid = ((2 * ax + (wa < 0)) * g + cell[:, 0]) * g + cell[:, 1]
+        b, e = self.start[cid], self.start[cid + 1]
+        b = np.where(everything, 0, b)
+        c = np.where(everything, 0, e - b)
+        ri = np.repeat(np.arange(len(o)), c)
+        ti = self.tri_of[np.repeat(b - np.cumsum(c) + c, c) + np.arange(int(c.sum()))]
+        if np.any(everything):
+            r_all = np.flatnonzero(everything)
+            ri = np.concatenate([ri, np.repeat(r_all, self.ntri)])
+            ti = np.concatenate([ti, np.tile(np.arange(self.ntri), len(r_all))])
+        return ri, ti
+
+
+_GRIDS: dict[tuple, ShadowRayGrid] = {}
+
+
+def _grid(tris: Array, kind: str, light: Array) -> ShadowRayGrid:
+    """The grid of these triangles and this light, kept for the next calls (the pipeline
+    asks once per mesh with the same scene triangles); the last 4 are kept."""
+    key = (kind, light.tobytes(), tris.shape, hashlib.blake2b(tris.tobytes(), digest_size=16).digest())
+    if key not in _GRIDS:
+        if len(_GRIDS) >= 4:
+            _GRIDS.pop(next(iter(_GRIDS)))
+        _GRIDS[key] = ShadowRayGrid(tris, kind, light)
+    return _GRIDS[key]
+
+
+def _any_hit(o: Array, d: Array, tris: Array, kind: str, light: Array, t_min: float,
+             t_max: Array, chunk: int = 1 << 15) -> Bool:
+    """Whether each ray (o, d) hits a triangle with t in (t_min, t_max[ray]): the
+    watertight test on the pairs :class:`ShadowRayGrid` cannot rule out, rays in chunks
+    (memory bounded by the chunk's pairs)."""
+    if len(tris) == 0:
+        return np.zeros(len(o), dtype=bool)
+    grid = _grid(tris, kind, light)
+    kx, ky, kz, sx, sy, sz = _axes(d)
+    cls = kz * 2 + (kx == (kz + 2) % 3)  # the ray's (kx, ky, kz): 6 classes
+    out = np.zeros(len(o), dtype=bool)
+    for s0 in range(0, len(o), chunk):
+        ri, ti = grid.candidates(o[s0:s0 + chunk])
+        ri = ri + s0
+        cr = cls[ri]
+        present = np.flatnonzero(np.bincount(cr, minlength=6))
+        for c in present:
+            sel = None if len(present) == 1 else cr == c
+            r, t = (ri, ti) if sel is None else (ri[sel], ti[sel])
+            axes = [int(kx[r[0]]), int(ky[r[0]]), int(kz[r[0]])]
+            tp = np.ascontiguousarray(tris[:, :, axes])
+            op = o[r][:, axes]
+            # the sheared z = t of each vertex: Woop's t is their convex combination, so a
+            # pair whose three are all <= t_min (or >= t_max) cannot hit (to 1e-12 of max |z|)
+            szr = sz[r]
+            vz = [tp[t, k, 2] - op[:, 2] for k in range(3)]
+            z = [szr * v for v in vz]
+            zmax, zmin = np.maximum(np.maximum(z[0], z[1]), z[2]), np.minimum(np.minimum(z[0], z[1]), z[2])
+            mag = 1e-12 * np.maximum(np.abs(zmax), np.abs(zmin))
+            keep = np.flatnonzero((zmax + mag > t_min) & (zmin - mag < t_max[r]))
+            r, t, op = r[keep], t[keep], op[keep]
+            rel = [(tp[t, k, 0] - op[:, 0], tp[t, k, 1] - op[:, 1], vz[k][keep]) for k in range(3)]
+            hit, _ = _woop_core(rel, sx[r], sy[r], sz[r], t_min, t_max[r])
+            out[r[hit]] = True
+    return out
+
+
+def _shadow_rays(points: ArrayLike, light: ArrayLike, kind: str, offset: float
+                 ) -> tuple[tuple[int, ...], Array, Array, Array, float]:
+    """(shape, origins, unit directions, t_max, offset) of the shadow rays of
+    :func:`ray_visible`; t_max is ``|light - p| - offset`` for a point light, inf else."""
+    p = _vec3(points, "points")
+    shape = p.shape[:-1]
+    p2 = p.reshape(-1, 3)
+    lt = _vec3(light, "light").reshape(3)
+    off = float(offset)
+    if not (off >= 0 and np.isfinite(off)):
+        raise ValueError(f"offset: must be a finite number >= 0, got {offset!r}")
+    if kind == "point":
+        dv = lt[None, :] - p2
+        dist = np.linalg.norm(dv, axis=-1)
+        if np.any(dist <= 2 * off):
+            raise ValueError("points: a point lies at the light's position (within 2*offset)")
+        return shape, p2, dv / dist[:, None], dist - off, off
+    if kind == "directional":
+        dirs = np.ascontiguousarray(np.broadcast_to(-normalize(lt), p2.shape))
+        return shape, p2, dirs, np.full(len(p2), np.inf), off
+    raise ValueError(f"kind: expected 'point' or 'directional', got {kind!r}")
+
+
 def ray_visible(
     points: ArrayLike,
     light: ArrayLike,
@@ -468,27 +676,31 @@ def ray_visible(
     ``kind="directional"``: ``light`` is the direction the light travels (from the light
     into the scene, like the shadow camera's view direction); the ray from p towards
     ``-light``, beyond ``offset``, must hit no triangle. The offset keeps a point on a
-    triangle from shadowing itself. Uses :func:`ray_triangle_hits`. Returns (...) bool.
+    triangle from shadowing itself. Returns (...) bool.
+
+    The same rays and the same watertight test as :func:`ray_visible_literal` (every ray
+    against every triangle), evaluated only on the (ray, triangle) pairs a
+    :class:`ShadowRayGrid` cannot rule out: the same visibility, bit for bit (tested,
+    ties and grazing rays included), in time about proportional to the rays and the
+    triangles in their grid cells instead of rays x triangles.
     """
-    p = _vec3(points, "points")
-    shape = p.shape[:-1]
-    p2 = p.reshape(-1, 3)
+    shape, o, d, t_max, off = _shadow_rays(points, light, kind, offset)
+    tris = _triangles(triangles)
     lt = _vec3(light, "light").reshape(3)
-    off = float(offset)
-    if not (off >= 0 and np.isfinite(off)):
-        raise ValueError(f"offset: must be a finite number >= 0, got {offset!r}")
-    if kind == "point":
-        dv = lt[None, :] - p2
-        dist = np.linalg.norm(dv, axis=-1)
-        if np.any(dist <= 2 * off):
-            raise ValueError("points: a point lies at the light's position (within 2*offset)")
-        dirs = dv / dist[:, None]
-        hit, t = ray_triangle_hits(p2, dirs, triangles, t_min=off)
-        vis = ~np.any(hit & (t < (dist - off)[:, None]), axis=1)
-    elif kind == "directional":
-        dirs = np.broadcast_to(-normalize(lt), p2.shape)
-        hit, _ = ray_triangle_hits(p2, dirs, triangles, t_min=off)
-        vis = ~np.any(hit, axis=1)
-    else:
-        raise ValueError(f"kind: expected 'point' or 'directional', got {kind!r}")
+    return ~_any_hit(o, d, tris, kind, lt, off, t_max).reshape(shape)
+
+
+def ray_visible_literal(
+    points: ArrayLike,
+    light: ArrayLike,
+    triangles: ArrayLike,
+    kind: str = "point",
+    offset: float = 1e-6,
+) -> Bool:
+    """:func:`ray_visible` as written: every shadow ray against every triangle with
+    :func:`ray_triangle_hits`, then "no hit before the light". The form the fast one is
+    tested against."""
+    shape, o, d, t_max, off = _shadow_rays(points, light, kind, offset)
+    hit, t = ray_triangle_hits(o, d, triangles, t_min=off)
+    vis = ~np.any(hit & (t < t_max[:, None]), axis=1)
     return vis.reshape(shape)

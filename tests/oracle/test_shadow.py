@@ -257,3 +257,97 @@ def test_closed_cube_rays_through_vertices_and_diagonals():
     hit, t = sh.ray_triangle_hits(origins, dirs, tris)
     assert hit.sum(axis=1).tolist() == [2, 2, 2, 2]  # in once, out once
     np.testing.assert_allclose(np.sort(t[0][hit[0]]), [1, 2])
+
+
+# --------------------------------------------------------------------------- fast = literal
+def both(p, light, tris, kind, offset=1e-6):
+    """ray_visible (grid of candidate pairs) and ray_visible_literal (all pairs), asserted
+    equal element for element; returns the visibility."""
+    fast = sh.ray_visible(p, light, tris, kind=kind, offset=offset)
+    lit = sh.ray_visible_literal(p, light, tris, kind=kind, offset=offset)
+    np.testing.assert_array_equal(fast, lit)
+    return fast
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_fast_visibility_equals_literal_on_random_soups(seed):
+    rng = np.random.default_rng(seed)
+    tris = rng.uniform(-2, 2, (60, 3, 3))
+    tris[:10] *= 0.05  # small ones, besides large ones crossing many cells
+    p = rng.uniform(-3, 3, (2000, 3))
+    vis = both(p, rng.normal(size=3), tris, "directional")
+    assert 0 < vis.sum() < len(p)  # the case is not trivial either way
+    light = rng.uniform(-1, 1, 3)  # a point light among the triangles
+    vis = both(p, light, tris, "point")
+    assert 0 < vis.sum() < len(p)
+
+
+def test_fast_visibility_rays_through_shared_edges_and_vertices():
+    n = 8
+    _, tris = grid_mesh(n, lambda rng, s: rng.uniform(-1, 1, s))
+    xy = np.stack(np.meshgrid(np.arange(1, n, 0.5), np.arange(1, n, 0.5)), -1).reshape(-1, 2)
+    below = np.concatenate([xy, np.full((len(xy), 1), -5.0)], 1)
+    # straight up through every interior vertex and edge midpoint: the sheet has no gap
+    assert not both(below, [0.0, 0.0, -1.0], tris, "directional").any()
+    # a point light straight above each: the same rays as segments
+    for q in below[::7]:
+        assert not both(q[None], q + [0.0, 0.0, 15.0], tris, "point").any()
+    # slanted segments in the planes y = j, crossing the sheet on its edges along x
+    p = np.array([[x, j, -5.0] for x in (1.0, 2.5, 4.0) for j in range(1, n)])
+    for j in range(1, n):
+        pj = p[p[:, 1] == j]
+        assert not both(pj, [5.5, float(j), 10.0], tris, "point").any()
+
+
+def test_fast_visibility_grazing_rays_and_the_offset():
+    floor = quad(0.0, 3.0)
+    box_top = quad(1.0, 0.5)
+    tris = np.concatenate([floor, box_top])
+    rng = np.random.default_rng(3)
+    on_floor = receivers(500, seed=5)
+    # light along the floor: every ray lies in the floor's plane (det = 0): no hit
+    assert both(on_floor, [1.0, 0.0, 0.0], floor, "directional").all()
+    assert both(on_floor, [-1.0, 0.0, 0.2], tris, "directional").all()  # box top is above
+    # nearly grazing from above (lit) and from 1e-3 below the floor: the ray towards
+    # (-1, 1e-3, 0) meets y = 0 at x - 1, inside the floor, so every point is shadowed
+    assert both(on_floor, [1.0, -1e-12, 0.0], floor, "directional").all()
+    assert not both(on_floor + [0, -1e-3, 0], [1.0, -1e-3, 0.0], floor, "directional").any()
+    # rays along the quad's shared diagonal and its outer edges, in its plane
+    diag = np.array([[-3.0 + s, 0.0, -3.0 + s] for s in rng.uniform(0, 6, 50)])
+    assert both(diag, [-1.0, 0.0, -1.0], floor, "directional").all()
+    assert both(diag, [3.0, 0.0, 3.0], floor, "point").all()
+    # the offset: an occluder 0.5e-6 above a point is its own surface, 2e-6 above shadows
+    p = np.array([[0.1, 1.0 - 0.5e-6, 0.2], [0.1, 1.0 - 2e-6, 0.2], [0.1, 1.0, 0.2]])
+    assert both(p, [0.0, -1.0, 0.0], tris, "directional").tolist() == [True, False, True]
+    assert both(p, [0.1, 5.0, 0.2], tris, "point").tolist() == [True, False, True]
+    # a light 0.5e-6 beyond the occluder: the segment's far end is cut off
+    assert both(p[1:2], [0.1, 1.0 + 0.5e-6, 0.2], tris, "point", offset=1e-6).tolist() == [True]
+
+
+def test_fast_visibility_near_and_far_from_the_light():
+    tris = np.concatenate([quad(0.0, 3.0), quad(1.0, 0.5)])
+    light = np.array([0.0, 1.0 + 1e-4, 0.0])  # just above the box top
+    p = np.concatenate([receivers(300, seed=2), light + [[1e-5, 0, 0], [0, 1e-5, 0], [0, -5e-5, 1e-6]]])
+    vis = both(p, light, tris, "point")
+    assert vis[-1] and vis[-2]  # the box top is beyond them
+    far = np.array([[1e7, 2e6, 3e6], [-0.2, -1e7, 0.1], [0.0, 0.5, 0.0]])
+    vis = both(far, [0.0, -1.0, 0.0], tris, "directional")
+    assert vis.tolist() == [True, False, False]
+    both(far, [0.0, 30.0, 0.0], tris, "point")
+
+
+@pytest.mark.parametrize("kind", ["directional", "point"])
+def test_grid_candidates_contain_every_hit_pair(kind):
+    rng = np.random.default_rng(11)
+    tris = rng.uniform(-2, 2, (200, 3, 3)) * rng.uniform(0.02, 1, (200, 1, 1)) + rng.uniform(-2, 2, (200, 1, 3))
+    p = rng.uniform(-3, 3, (3000, 3))
+    light = rng.normal(size=3) if kind == "directional" else np.array([0.3, 3.5, -0.2])
+    _, o, d, t_max, off = sh._shadow_rays(p, light, kind, 1e-6)
+    hit, t = sh.ray_triangle_hits(o, d, tris, t_min=off)
+    hit &= t < t_max[:, None]
+    ri, ti = sh.ShadowRayGrid(tris, kind, light).candidates(o)
+    cand = np.zeros_like(hit)
+    cand[ri, ti] = True
+    assert hit.sum() > 100
+    assert not np.any(hit & ~cand)  # every hit pair is a candidate
+    assert cand.sum() < 0.2 * cand.size  # and the grid rules out most pairs
