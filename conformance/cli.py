@@ -12,6 +12,7 @@ import os
 import sys
 from pathlib import Path
 
+from conformance.judging.conventions import ConventionsError
 from conformance.renderers import RendererSpecError, resolve
 from conformance.scene import SceneError, select_scenes
 
@@ -98,7 +99,7 @@ def cmd_run(args) -> int:
         with runner.open_executor(args.executor) as executor:
             results, _ = runner.run(scenes, specs, out, jobs=args.jobs, timeout=args.timeout, resume=args.resume,
                                     executor=executor)
-    except runner.ExecutorError as e:
+    except (runner.ExecutorError, ConventionsError) as e:
         raise UsageError(str(e)) from None
     report.build(out)
     print(_summary(results, out))

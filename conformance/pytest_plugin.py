@@ -159,8 +159,7 @@ class GfxSession:
         if w is None:
             w = self.workers[spec] = runner.Worker(spec)
             w.start()
-            self.infos[spec] = {"name": w.name, "available": w.available, "reason": w.reason,
-                                "info": w.info, "capabilities": w.capabilities}
+            self.infos[spec] = runner.worker_info(w)
             (self.partial / f"{self.worker_id}.renderers.json").write_text(json.dumps(self.infos, indent=1))
         return w
 

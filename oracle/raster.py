@@ -11,7 +11,9 @@ watertight, where the seed leaves the boundary "self-defined":
   an edge belongs to the triangle for which that edge is a top or a left edge, so a
   sample on a shared edge is covered exactly once;
 * sample patterns: ``point`` (pixel center), ``msaaN`` (Vulkan 1.3 section 28.4,
-  "standard sample locations", N = 1, 2, 4, 8, 16), ``ssaaK`` (a K x K ordered grid).
+  "standard sample locations", N = 1, 2, 4, 8, 16), ``msaaN(x y, ...)`` (N samples at
+  the given positions, Vulkan's convention: origin at the pixel's upper-left corner, y
+  down; what VK_EXT_sample_locations sets), ``ssaaK`` (a K x K ordered grid).
 
 Screen coordinates are y up with the origin at the bottom-left (seed "Screen"), and
 results are stored image-style, row 0 at the top: sample ``(x, y)`` lives at
@@ -49,7 +51,38 @@ _VULKAN_LOCATIONS: dict[int, list[tuple[float, float]]] = {
     ],
 }
 
-_SAMPLES_RE = re.compile(r"^(point|analytic|msaa(\d+)|ssaa(\d+))$")
+_SAMPLES_RE = re.compile(r"^(point|analytic|msaa(\d+)(?:\(([^()]*)\))?|ssaa(\d+))$")
+
+
+def standard_locations(n: int) -> list[tuple[float, float]]:
+    """Vulkan 1.3 Table 43's ``n`` standard sample locations (D3D11's standard patterns),
+    origin at the pixel's upper-left corner, y down."""
+    if n not in _VULKAN_LOCATIONS:
+        raise ValueError(f"standard sample locations exist for 1, 2, 4, 8, 16 samples, not {n}")
+    return list(_VULKAN_LOCATIONS[n])
+
+
+def custom_samples(positions: ArrayLike) -> str:
+    """The sampling name ``msaaN(x y, ...)`` of N positions (Vulkan convention, y down from
+    the pixel's upper-left corner), exact: each coordinate written with ``repr``."""
+    p = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    return f"msaa{len(p)}(" + ", ".join(f"{float(x)!r} {float(y)!r}" for x, y in p) + ")"
+
+
+def _custom_locations(text: str, n: int) -> list[tuple[float, float]]:
+    pts = []
+    for item in text.split(","):
+        parts = item.split()
+        try:
+            x, y = (float(c) for c in parts)
+        except ValueError:
+            raise ValueError(f"samples: msaa{n}(...): expected 'x y' pairs separated by commas, got {item!r}") from None
+        if not (0.0 <= x < 1.0 and 0.0 <= y < 1.0):
+            raise ValueError(f"samples: msaa{n}(...): position ({x:g}, {y:g}) is outside [0, 1)^2")
+        pts.append((x, y))
+    if len(pts) != n:
+        raise ValueError(f"samples: msaa{n}(...) lists {len(pts)} positions, expected {n}")
+    return pts
 
 
 def parse_samples(samples: str) -> tuple[str, int]:
@@ -59,8 +92,8 @@ def parse_samples(samples: str) -> tuple[str, int]:
     m = _SAMPLES_RE.match(samples) if isinstance(samples, str) else None
     if not m:
         raise ValueError(
-            f"samples: expected 'point', 'analytic', 'msaaN' (N in 1, 2, 4, 8, 16) or 'ssaaK' "
-            f"(K in 1..16), got {samples!r}"
+            f"samples: expected 'point', 'analytic', 'msaaN' (N in 1, 2, 4, 8, 16), 'msaaN(x y, ...)' "
+            f"or 'ssaaK' (K in 1..16), got {samples!r}"
         )
     if m.group(1) in ("point", "analytic"):
         return m.group(1), 1
@@ -68,8 +101,10 @@ def parse_samples(samples: str) -> tuple[str, int]:
         n = int(m.group(2))
         if n not in _VULKAN_LOCATIONS:
             raise ValueError(f"samples: msaa count must be 1, 2, 4, 8 or 16, got {n}")
+        if m.group(3) is not None:
+            _custom_locations(m.group(3), n)
         return "msaa", n
-    k = int(m.group(3))
+    k = int(m.group(4))
     if not 1 <= k <= 16:
         raise ValueError(f"samples: ssaa grid size must be in 1..16, got {k}")
     return "ssaa", k * k
@@ -80,13 +115,16 @@ def sample_offsets(samples: str = "point") -> NDArray[np.float64]:
 
     ``point`` is the pixel center (0.5, 0.5) (seed "Pixel (x, y) is centered at
     (x+0.5, y+0.5)"); ``msaaN`` the Vulkan standard locations; ``ssaaK`` the centers of a
-    K x K grid of subpixels (ordered-grid supersampling).
+    K x K grid of subpixels (ordered-grid supersampling); ``msaaN(x y, ...)`` the positions
+    given (y down from the upper-left corner, as Vulkan's table), converted the same way.
     """
     kind, n = parse_samples(samples)
     if kind in ("point", "analytic"):  # analytic coverage still evaluates depth at the center
         return np.array([[0.5, 0.5]])
     if kind == "msaa":
-        loc = np.array(_VULKAN_LOCATIONS[n], dtype=np.float64)
+        m = _SAMPLES_RE.match(samples)
+        loc = np.array(_custom_locations(m.group(3), n) if m.group(3) is not None else _VULKAN_LOCATIONS[n],
+                       dtype=np.float64)
         return np.stack([loc[:, 0], 1.0 - loc[:, 1]], axis=1)
     k = int(round(np.sqrt(n)))
     c = (np.arange(k) + 0.5) / k

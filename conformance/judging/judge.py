@@ -1,14 +1,20 @@
 """Judging one frame: is it usable, what it measures against its reference, the verdict,
-and which pipeline stage a failure is attributed to."""
+and which pipeline stage a failure is attributed to.
+
+A renderer is judged by what it declares (:mod:`conformance.judging.conventions`):
+:func:`reference_for` gives the reference its origin, sample positions and subpixel bits
+call for, and :func:`judge` applies the tolerances its color format and vertex precision
+imply (:mod:`conformance.judging.precision`), each threshold's derivation in its source."""
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
 
 from conformance import golden
-from conformance.judging import metrics
+from conformance.judging import conventions, metrics, precision
 from conformance.scene import SceneFile
 from oracle.pipeline import render as oracle_render
 from oracle.scene import Frame, Scene
@@ -51,13 +57,26 @@ def _aliasing(sf: SceneFile, frame: Frame) -> dict[str, float]:
             "ae_floor_db": _FLOORS[sf.name]}
 
 
-def judge(sf: SceneFile, renderer: str, frame: Frame, ref: Frame) -> tuple[str, dict, dict, str]:
-    """Metrics against the reference and the scene's checks -> (verdict, metrics, thresholds, message)."""
-    m, _ = metrics.compare(frame, ref)
+def judge(sf: SceneFile, renderer: str, frame: Frame, ref: Frame,
+          conv: conventions.Conventions | None = None) -> tuple[str, dict, dict, str]:
+    """Metrics against the reference and the scene's checks -> (verdict, metrics, thresholds, message).
+
+    ``ref`` is the reference for the renderer's conventions ``conv`` (:func:`reference_for`;
+    None: the defaults). Its pixels that the declared vertex precision leaves ambiguous,
+    and which the frame's coverage explains, are taken from the frame
+    (``coverage_either_way_px`` counts them); color thresholds widen by the declared
+    format's rounding (:func:`conformance.judging.precision.thresholds`)."""
+    conv = conv or conventions.DEFAULT
+    ref_scene, mirrored, _ = conventions.reference_scene(sf.scene, conv)
+    d = precision.derive(frame, ref, ref_scene, conv, mirrored, key=(sf.scene, conventions.key(conv)))
+    m, _ = metrics.compare(frame, d.ref)
+    m["coverage_either_way_px"] = float(d.taken_px)
     if any(mesh.material.texture is not None for mesh in sf.scene.meshes):
         from conformance.judging import texture_band  # scipy.ndimage; only textured scenes import it
 
-        band, _why = texture_band.band_metrics(sf.scene, frame)
+        settings = texture_band.BandSettings()
+        settings = dataclasses.replace(settings, color_abs=settings.color_abs + d.step) if d.step else None
+        band, _why = texture_band.band_metrics(sf.scene, frame, settings)
         m.update(band)
     m.update(_aliasing(sf, frame))
     m["min_color"] = float(frame.color.min())
@@ -70,14 +89,18 @@ def judge(sf: SceneFile, renderer: str, frame: Frame, ref: Frame) -> tuple[str, 
     for c in sf.checks_for(renderer):
         source = c.source if who == renderer else f"{c.source} [{who}'s check: {renderer} is named by no check]"
         thresholds[c.metric] = {"min": c.min, "max": c.max, "source": source}
-        v = m.get(c.metric)
-        if v is None:
-            failures.append(f"{c.metric}: not measurable (the renderer returned no such data)")
+    thresholds = precision.thresholds(thresholds, d)
+    for metric, t in thresholds.items():
+        if metric == "min_color":
             continue
-        if c.min is not None and not v >= c.min:
-            failures.append(f"{c.metric} = {v:.6g} < min {c.min:g} (by {c.min - v:.3g})")
-        if c.max is not None and not v <= c.max:
-            failures.append(f"{c.metric} = {v:.6g} > max {c.max:g} (by {v - c.max:.3g})")
+        v, lo, hi = m.get(metric), t["min"], t["max"]
+        if v is None:
+            failures.append(f"{metric}: not measurable (the renderer returned no such data)")
+            continue
+        if lo is not None and not v >= lo:
+            failures.append(f"{metric} = {v:.6g} < min {lo:g} (by {lo - v:.3g})")
+        if hi is not None and not v <= hi:
+            failures.append(f"{metric} = {v:.6g} > max {hi:g} (by {v - hi:.3g})")
     return ("fail" if failures else "pass"), m, thresholds, "; ".join(failures)
 
 
@@ -96,6 +119,34 @@ def attribute(sf: SceneFile, frame: Frame, ref: Frame, msg: str) -> tuple[list[s
         return [], [], msg
     return (attribution.stages(fs), [f.to_json() for f in fs],
             f"{msg} | attribution: {attribution.summary(fs, limit=2)}")
+
+
+_REFS: dict[tuple, tuple[Scene, Frame, str]] = {}
+_REFS_MAX = 16
+
+
+def reference_for(sf: SceneFile, ref: tuple[Frame, str], conv: conventions.Conventions) -> tuple[Frame, str]:
+    """The reference of a renderer with conventions ``conv``: ``ref`` (the scene's golden or
+    its live render) when they change nothing, else a live oracle render of
+    :func:`conformance.judging.conventions.reference_scene` (the mirrored rule and pattern
+    of ``origin = "bottom-left"``, declared sample positions, declared subpixel bits), and
+    what it is. When that render equals ``ref`` exactly, ``ref`` is kept."""
+    k = (sf.name, conventions.key(conv))
+    hit = _REFS.get(k)
+    if hit is not None and hit[0] is sf.scene:
+        return hit[1], hit[2]
+    live, notes = conventions.render_reference(sf.scene, conv)
+    if live is None:
+        return ref
+    g = ref[0]
+    same = (np.array_equal(live.color, g.color) and (g.depth is None or np.array_equal(live.depth, g.depth))
+            and np.array_equal(live.aovs.get("mask"), g.aovs.get("mask")))
+    out = (g, f"{ref[1]} (equal to the render for {'; '.join(notes)})") if same else (
+        live, f"live oracle render ({'; '.join(notes)})")
+    if len(_REFS) >= _REFS_MAX:
+        _REFS.pop(next(iter(_REFS)))
+    _REFS[k] = (sf.scene, *out)
+    return out
 
 
 def reference(sf: SceneFile) -> tuple[Frame, str]:

@@ -4,11 +4,14 @@ A renderer declares ``name`` and ``capabilities`` and implements ``render(scene)
 returning an :class:`oracle.scene.Frame`. ``availability()`` says whether it can run on
 this machine (and, if not, exactly what to install); ``info()`` reports its version and
 configuration (GL renderer string, Mitsuba variant, ...) for results and reports.
+``conventions`` declares how it rasterizes and at what precision (image origin, sample
+positions, color format, vertex precision, subpixel bits: :mod:`conformance.judging.
+conventions`, docs/CANDIDATES.md); the suite judges it by what it declares.
 """
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import Any, ClassVar
 
 from oracle.scene import Frame, Scene
 
@@ -23,6 +26,10 @@ class Renderer:
     name: ClassVar[str] = "renderer"
     #: Capabilities a scene may require (see the scene format reference in the README).
     capabilities: ClassVar[frozenset[str]] = frozenset()
+    #: Declared raster conventions and precision, e.g. ``{"origin": "bottom-left",
+    #: "color_format": "unorm8"}``; None (or a missing key) means the defaults: origin
+    #: top-left, standard sample positions, float32 color and vertices, 8 subpixel bits.
+    conventions: ClassVar[dict[str, Any] | None] = None
 
     def availability(self) -> tuple[bool, str]:
         """(True, "") when the renderer can run here, else (False, what to install)."""

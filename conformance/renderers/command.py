@@ -10,7 +10,8 @@ Protocol, version 1 (documented for users in README.md, "The command protocol"):
 
 * Handshake, once per worker: ``<command> --capabilities``. Print a JSON list of
   capability strings on stdout and exit 0 (or a JSON object ``{"capabilities": [...],
-  "name": "...", "info": {...}}``). If the program fails, prints something else or takes
+  "name": "...", "info": {...}, "conventions": {...}}``; ``conventions`` as a renderer
+  class declares them, :mod:`conformance.judging.conventions`). If the program fails, prints something else or takes
   longer than :data:`HANDSHAKE_TIMEOUT_S`, the renderer gets :data:`DEFAULT_CAPABILITIES`
   (coverage, unlit, perspective: enough for ``triangle_coverage``) and ``info()`` says why.
 * Render, once per scene: the suite writes the fully resolved scene to
@@ -400,6 +401,8 @@ class CommandRenderer(Renderer):
                         self.name = data["name"]
                     if isinstance(data.get("info"), dict):
                         self.extra_info = {str(k): str(v) for k, v in data["info"].items()}
+                    if "conventions" in data:  # validated by the runner at start-up (a bad one exits 2)
+                        self.conventions = data["conventions"]
                     data = data.get("capabilities")
                 if not (isinstance(data, list) and all(isinstance(c, str) for c in data)):
                     why = "--capabilities did not print a JSON list of strings"

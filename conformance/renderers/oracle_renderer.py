@@ -12,6 +12,7 @@ class OracleRenderer(Renderer):
     """The NumPy reference: exact coverage, float64 inside, every capability it implements."""
 
     name = "oracle"
+    conventions = {"vertex_precision": "float64"}
     capabilities = frozenset({
         "coverage", "depth", "perspective", "orthographic", "unlit", "vertex_color",
         "blinn_phong", "phong_shading", "gouraud_shading", "flat_shading", "msaa", "ssaa", "analytic",

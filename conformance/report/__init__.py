@@ -28,6 +28,8 @@ from typing import Any
 
 from jinja2 import Environment, FileSystemLoader
 
+from conformance.judging.conventions import describe_json
+
 TEMPLATES = Path(__file__).parent / "templates"
 #: Display order of verdicts (counts, legends).
 VERDICTS = ("pass", "fail", "error", "unavailable", "n/a")
@@ -278,10 +280,12 @@ def _renderer_rows(renderers: list[str], meta: dict, results: list[dict]) -> lis
         info = known.get(spec) if isinstance(known.get(spec), dict) else {}
         cfg = info.get("info") if isinstance(info.get("info"), dict) else {}
         counts = {v: sum(1 for r in results if r["renderer"] == spec and r.get("verdict") == v) for v in VERDICTS}
+        declared = info.get("conventions")
+        conv = [("conventions", describe_json(declared))] if isinstance(declared, dict) else []
         rows.append({"spec": spec, "name": str(info.get("name") or spec), "known": bool(info),
                      "available": bool(info.get("available")), "reason": str(info.get("reason") or ""),
                      "capabilities": [str(c) for c in (info.get("capabilities") or [])],
-                     "info": [(str(k), str(v)) for k, v in cfg.items()], "counts": counts})
+                     "info": [(str(k), str(v)) for k, v in cfg.items()] + conv, "counts": counts})
     return rows
 
 

@@ -10,7 +10,7 @@ import threading
 from concurrent.futures import Executor, as_completed
 from pathlib import Path
 
-from conformance.runner.loop import render_and_judge, safe_name
+from conformance.runner.loop import render_and_judge, safe_name, worker_info
 from conformance.runner.record import Result
 from conformance.runner.worker import Worker
 from conformance.scene import SceneFile
@@ -61,8 +61,7 @@ def remote_pair(spec: str, sf: SceneFile, ref: tuple[Frame, str], timeout: float
             res = render_and_judge(w, spec, sf, ref, Path(d), timeout)
             f = Path(d) / "frames" / safe_name(sf.name) / f"{safe_name(spec)}.npz"
             data = f.read_bytes() if f.exists() else None
-        info = {"name": w.name, "available": w.available, "reason": w.reason, "info": w.info,
-                "capabilities": w.capabilities}
+        info = worker_info(w)
     finally:
         with _POOL_LOCK:
             _POOL.setdefault(spec, []).append(w)

@@ -12,7 +12,8 @@ from concurrent.futures import Executor, ThreadPoolExecutor
 from pathlib import Path
 
 from conformance import golden
-from conformance.judging.judge import attribute, check_frame, judge, reference
+from conformance.judging.conventions import ConventionsError
+from conformance.judging.judge import attribute, check_frame, judge, reference, reference_for
 from conformance.runner.progress import Progress
 from conformance.runner.record import Result, load_results
 from conformance.runner.worker import DEFAULT_TIMEOUT_S, Worker
@@ -94,14 +95,20 @@ def run(scenes: list[SceneFile], renderers: list[str], out: Path, jobs: int = 1,
                 os.fsync(f.fileno())
         progress.step(r)
 
+    stop = threading.Event()  # a renderer's declaration is invalid: the run stops (exit 2)
+
     def one_renderer(spec: str) -> None:
+        if stop.is_set():
+            return
         w = Worker(spec)
         w.start()
-        infos[spec] = {"name": w.name, "available": w.available, "reason": w.reason,
-                       "info": w.info, "capabilities": w.capabilities}
+        infos[spec] = worker_info(w)
         try:
+            if w.conventions_error:
+                stop.set()
+                raise ConventionsError(w.conventions_error)
             for sf, r in todo:
-                if r == spec:
+                if r == spec and not stop.is_set():
                     emit(render_and_judge(w, spec, sf, refs[sf.name], out, timeout))
         finally:
             w.stop()
@@ -137,7 +144,9 @@ def render_and_judge(w: Worker, spec: str, sf: SceneFile, ref: tuple[Frame, str]
         return Result(**base, verdict="error", message=why, time_s=dt)
     save_frame(out, sf.name, spec, payload)
     try:
-        verdict, m, th, msg = judge(sf, w.name, payload, ref[0])
+        ref = reference_for(sf, ref, w.conventions)
+        base["reference"] = ref[1]
+        verdict, m, th, msg = judge(sf, w.name, payload, ref[0], w.conventions)
     except Exception as e:  # noqa: BLE001 - a frame the metrics cannot judge is the renderer's error
         return Result(**base, verdict="error", message=f"cannot judge the frame: {type(e).__name__}: {e}", time_s=dt)
     stages, findings = [], []
@@ -147,6 +156,12 @@ def render_and_judge(w: Worker, spec: str, sf: SceneFile, ref: tuple[Frame, str]
                   passes=list(getattr(payload, "passes", []) or []),
                   work={k: int(v) for k, v in (getattr(payload, "work", None) or {}).items()},
                   stages=stages, findings=findings)
+
+
+def worker_info(w: Worker) -> dict:
+    """What run.json and the report record of a started renderer, its declaration included."""
+    return {"name": w.name, "available": w.available, "reason": w.reason, "info": w.info,
+            "capabilities": w.capabilities, "conventions": w.conventions.to_json()}
 
 
 # --------------------------------------------------------------------------- one pair at a time

@@ -13,6 +13,7 @@ import time
 import traceback
 from typing import Any
 
+from conformance.judging import conventions
 from oracle.scene import Scene
 
 DEFAULT_TIMEOUT_S = 120.0
@@ -41,9 +42,10 @@ def _worker_main(spec: str, conn) -> None:  # runs in the child process
         r = load_renderer(spec)
         ok, reason = r.availability()
         info = r.info() if ok else {}
-        conn.send(("ready", ok, reason, info, sorted(r.capabilities), getattr(r, "name", spec)))
+        conn.send(("ready", ok, reason, info, sorted(r.capabilities), getattr(r, "name", spec),
+                   getattr(r, "conventions", None)))
     except BaseException as e:  # noqa: BLE001 - any failure to start is "unavailable"
-        conn.send(("ready", False, f"{type(e).__name__}: {e}", {}, [], spec))
+        conn.send(("ready", False, f"{type(e).__name__}: {e}", {}, [], spec, None))
         return
     while True:
         try:
@@ -82,6 +84,10 @@ class Worker:
         self.info: dict[str, str] = {}
         self.capabilities: list[str] = []
         self.name = spec
+        #: What the renderer declares (conformance.judging.conventions); defaults until it starts.
+        self.conventions = conventions.DEFAULT
+        #: Why its declaration is invalid ("" when it is fine): a usage error, the run stops.
+        self.conventions_error = ""
 
     def start(self) -> None:
         parent, child = self.ctx.Pipe()
@@ -94,13 +100,17 @@ class Worker:
             self.available, self.reason = False, f"did not start within {STARTUP_TIMEOUT_S:.0f} s"
             return
         try:
-            _, ok, reason, info, caps, name = parent.recv()
+            _, ok, reason, info, caps, name, declared = parent.recv()
         except EOFError:
             code = self.proc.exitcode
             self.kill()
             self.available, self.reason = False, f"renderer process died while starting (exit code {code})"
             return
         self.available, self.reason, self.info, self.capabilities, self.name = ok, reason, info, caps, name
+        try:
+            self.conventions, self.conventions_error = conventions.parse(declared, f"renderer {self.spec!r}"), ""
+        except conventions.ConventionsError as e:
+            self.conventions, self.conventions_error = conventions.DEFAULT, str(e)
 
     def kill(self) -> None:
         if self.proc is not None and self.proc.is_alive():
