@@ -134,29 +134,37 @@ def vertex_normals(
     ``weighting``: ``uniform`` (the seed's simple average of unit face normals),
     ``area`` (faces weighted by area) or ``angle`` (by the corner angle at the vertex,
     Thuermer and Wuethrich 1998).
+
+    Zero-area faces have no normal and take no part in the sums (a mesh may hold them:
+    they cover no sample). A vertex whose sum is zero (only zero-area faces around it, or
+    faces that cancel exactly) gets +z: no covered sample interpolates it with weight
+    from a face of nonzero area unless that face is one of its own.
     """
     v = np.asarray(positions, dtype=np.float64)
     f = np.asarray(indices, dtype=np.int64)
-    if weighting == "uniform":
-        fn = face_normals(v, f)
-        w = np.ones((len(f), 3))
-    elif weighting == "area":
-        fn = face_normals(v, f, normalized=False)
-        w = np.ones((len(f), 3))
-    elif weighting == "angle":
-        fn = face_normals(v, f)
-        w = np.empty((len(f), 3))
+    if weighting not in ("uniform", "area", "angle"):
+        raise ValueError(f"vertex_normals: weighting must be uniform, area or angle, got {weighting!r}")
+    raw = face_normals(v, f, normalized=False)
+    length = np.sqrt(np.sum(raw * raw, axis=-1))
+    ok = length > 0
+    unit = np.where(ok[:, None], raw / np.where(ok, length, 1.0)[:, None], 0.0)
+    fn = raw if weighting == "area" else unit
+    w = np.ones((len(f), 3))
+    if weighting == "angle":
         for k in range(3):
             e1 = v[f[:, (k + 1) % 3]] - v[f[:, k]]
             e2 = v[f[:, (k + 2) % 3]] - v[f[:, k]]
-            cosang = np.sum(e1 * e2, -1) / (np.linalg.norm(e1, axis=-1) * np.linalg.norm(e2, axis=-1))
-            w[:, k] = np.arccos(np.clip(cosang, -1.0, 1.0))
-    else:
-        raise ValueError(f"vertex_normals: weighting must be uniform, area or angle, got {weighting!r}")
+            den = np.linalg.norm(e1, axis=-1) * np.linalg.norm(e2, axis=-1)
+            cosang = np.sum(e1 * e2, -1) / np.where(den > 0, den, 1.0)
+            w[:, k] = np.where(den > 0, np.arccos(np.clip(cosang, -1.0, 1.0)), 0.0)
     acc = np.zeros_like(v)
     for k in range(3):
         np.add.at(acc, f[:, k], fn * w[:, k : k + 1])
-    return normalize(acc)
+    n = np.sqrt(np.sum(acc * acc, axis=-1, keepdims=True))
+    good = n[:, 0] > 0
+    out = np.tile([0.0, 0.0, 1.0], (len(v), 1))
+    out[good] = acc[good] / n[good]
+    return out
 
 
 SHADING_FREQUENCIES = ("flat", "gouraud", "phong")
