@@ -403,6 +403,18 @@ class Scene:
                 (3,)).copy())
         object.__setattr__(self, "meshes", tuple(self.meshes))
         object.__setattr__(self, "lights", tuple(self.lights))
+        self.check_finite()
+
+    def check_finite(self) -> None:
+        """Raise :class:`oracle.limits.FieldError` unless the oracle's output for this scene is
+        finite: projection, vertex coordinates and radiance bounds (:mod:`oracle.limits`)."""
+        from oracle import limits
+
+        limits.check_camera(self.camera, self.aspect)
+        for j, light in enumerate(self.lights):
+            kind = "spot" if hasattr(light, "target") else "directional" if hasattr(light, "direction") else "point"
+            limits.check_shadow(light.shadow, kind, f"lights[{j}]", 2.0 * getattr(light, "cutoff", 0.5))
+        limits.check_radiance(self, limits.check_geometry(self))
 
     @property
     def aspect(self) -> float:
