@@ -24,6 +24,44 @@ class UsageError(Exception):
     pass
 
 
+#: Accepted ranges of the numeric options (a day per render; more workers than this is a typo).
+MAX_TIMEOUT_S = 86400.0
+MAX_JOBS = 256
+
+
+def _check_run_options(args) -> None:
+    """--jobs and --timeout in range (NaN and inf are not seconds)."""
+    if not 1 <= args.jobs <= MAX_JOBS:
+        raise UsageError(f"--jobs must be >= 1 and <= {MAX_JOBS} (accepted: an integer in [1, {MAX_JOBS}]), "
+                         f"got {args.jobs}")
+    if not 0 < args.timeout <= MAX_TIMEOUT_S:
+        raise UsageError(f"--timeout must be > 0 and <= {MAX_TIMEOUT_S:g} seconds (accepted: a number in "
+                         f"(0, {MAX_TIMEOUT_S:g}]), got {args.timeout}")
+
+
+def _writable_dir(text: str, option: str, files: tuple[str, ...] = ()) -> Path:
+    """``text`` as an output folder that exists (created if need be) and takes new files;
+    ``files`` inside it, where they exist, must be regular files."""
+    import tempfile
+
+    out = Path(text)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"{option} {text}: is a file, not a folder (accepted: a writable folder, created if absent)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=out, prefix=".write-test-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise UsageError(f"{option} {text}: cannot write there ({e.strerror or e}); accepted: a writable "
+                         "folder, created if absent") from None
+    for name in files:
+        f = out / name
+        if (f.exists() or f.is_symlink()) and not f.is_file():
+            raise UsageError(f"{option} {text}: {f} is not a regular file (a directory?); move it away")
+    return out
+
+
 def _scenes(args) -> list:
     try:
         return select_scenes(args.scene)
@@ -88,13 +126,10 @@ def _summary(results, out: Path) -> str:
 def cmd_run(args) -> int:
     from conformance import report, runner
 
+    _check_run_options(args)
     specs = _renderer_specs(args.renderer)
     scenes = _scenes(args)
-    if args.jobs < 1:
-        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
-    if not args.timeout > 0:
-        raise UsageError(f"--timeout must be > 0 seconds, got {args.timeout}")
-    out = Path(args.out)
+    out = _writable_dir(args.out, "--out", ("results.jsonl", "run.json", "index.html"))
     try:
         with runner.open_executor(args.executor) as executor:
             results, _ = runner.run(scenes, specs, out, jobs=args.jobs, timeout=args.timeout, resume=args.resume,
@@ -112,7 +147,7 @@ def cmd_sweep(args) -> int:
 
     specs = _renderer_specs(args.renderer)
     ladders = [x.strip() for x in args.ladder.split(",") if x.strip()] if args.ladder else None
-    out = Path(args.out)
+    out = _writable_dir(args.out, "--out", ("sweep.json", "tables.md"))
     try:
         doc = sweep.run_sweep(out, args.scene, specs, repeats=args.repeats, quick=args.quick, ladders=ladders,
                               log=lambda line: print(line, file=sys.stderr, flush=True))
@@ -144,6 +179,8 @@ def cmd_report(args) -> int:
     from conformance import report
 
     out = Path(args.out)
+    if (out / "results.jsonl").exists() and not (out / "results.jsonl").is_file():
+        raise UsageError(f"{out}: {out / 'results.jsonl'} is not a regular file (a directory?)")
     if not (out / "results.jsonl").exists():
         raise UsageError(f"{out}: no results.jsonl here (run `conformance run --out {out}` first)")
     print(f"report: {report.build(out)}")
@@ -203,6 +240,22 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("conformance: interrupted", file=sys.stderr)
         return 130
+    except SceneError as e:  # a scene loaded outside _scenes (sweep, golden)
+        print(f"conformance: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as e:  # full disk, read-only or vanished folder, permissions: what was written stays
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"conformance: error: {where}{e.strerror or e} (errno {e.errno}); stopped, files already "
+              "written are kept", file=sys.stderr)
+        return EXIT_USAGE
+    except RecursionError:
+        print("conformance: error: input nested too deeply (RecursionError); stopped, files already written "
+              "are kept", file=sys.stderr)
+        return EXIT_USAGE
+    except MemoryError:
+        print("conformance: error: out of memory (MemoryError); stopped, files already written are kept "
+              "(see docs/SCENE_FORMAT.md, \"Limits and budgets\")", file=sys.stderr)
+        return EXIT_USAGE
 
 
 if __name__ == "__main__":

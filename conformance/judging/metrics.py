@@ -14,6 +14,20 @@ from numpy.typing import NDArray
 
 from oracle.scene import Frame
 
+#: What :func:`compare` measures (depth and coverage metrics only when both frames have them).
+COMPARE_METRICS = ("ssim", "psnr", "max_abs", "color_p99_abs", "coverage_diff_px", "depth_rel_err",
+                   "depth_max_abs")
+#: What a textured scene adds (conformance.judging.texture_band, ``BandResult.metrics``).
+TEXTURE_BAND_METRICS = ("texture_band_outside_px", "texture_band_outside_frac", "texture_band_checked_px",
+                        "texture_band_max_excess", "texture_band_mean_width", "texture_aniso_outside_iso_px")
+#: What a scene with a band-limited reference adds (aliasing energy and its null-test floor).
+ALIASING_METRICS = ("ae_db", "ae_floor_db")
+#: Every metric a scene's ``[[checks]]`` may name: the judge measures exactly these
+#: (``min_color`` is always checked). A check naming anything else is refused at load.
+CHECK_METRICS = (*COMPARE_METRICS, *TEXTURE_BAND_METRICS, *ALIASING_METRICS, "min_color")
+#: SSIM's smallest image side (skimage's 7 px window): smaller frames are judged without SSIM.
+SSIM_MIN_SIDE = 7
+
 #: A pixel counts as covered when at least half its samples are (for 1 sample: covered).
 COVERAGE_THRESHOLD = 0.5
 
@@ -37,7 +51,7 @@ def ssim(a: NDArray, b: NDArray, data_range: float = 1.0) -> float:
     b = np.asarray(b, dtype=np.float64)
     if a.shape != b.shape:
         raise ValueError(f"ssim: shapes differ: {a.shape} vs {b.shape}")
-    if min(a.shape[:2]) < 7:
+    if min(a.shape[:2]) < SSIM_MIN_SIDE:
         raise ValueError(f"ssim: images must be at least 7 px per side, got {a.shape[:2]}")
     return float(structural_similarity(
         a, b, data_range=data_range, gaussian_weights=True, sigma=1.5,
@@ -78,7 +92,8 @@ def compare(test: Frame, ref: Frame) -> tuple[dict[str, float], dict[str, NDArra
     a, b = test.color.astype(np.float64), ref.color.astype(np.float64)
     m: dict[str, float] = {}
     err = np.abs(a - b).max(axis=-1)
-    m["ssim"] = ssim(srgb_encode(a), srgb_encode(b))
+    if min(a.shape[:2]) >= SSIM_MIN_SIDE:  # smaller images have no SSIM (scenes checking it are refused)
+        m["ssim"] = ssim(srgb_encode(a), srgb_encode(b))
     m["psnr"] = psnr(np.clip(a, 0, 1), np.clip(b, 0, 1))
     m["max_abs"] = float(err.max())
     images = {"abs_error": err}

@@ -15,6 +15,19 @@ from typing import Any, ClassVar
 
 from oracle.scene import Frame, Scene
 
+#: Every capability a scene may require (docs/SCENE_FORMAT.md, "Capabilities"): the
+#: vocabulary of ``requires``, and a superset of every built-in renderer's ``capabilities``.
+#: A scene that requires a name not in it is refused when it loads (with a did-you-mean)
+#: rather than being n/a on every renderer.
+CAPABILITIES: frozenset[str] = frozenset({
+    "coverage", "depth", "perspective", "orthographic", "unlit", "vertex_color",
+    "blinn_phong", "flat_shading", "gouraud_shading", "phong_shading", "multiple_lights",
+    "near_clip", "top_left_rule", "msaa", "msaa2", "msaa8", "msaa16", "ssaa", "analytic",
+    "texture.nearest", "texture.bilinear", "texture.bicubic", "texture.mipmap", "texture.anisotropic",
+    "texture.ewa", "envmap.cube", "envmap.latlong", "envmap.sphere", "bump", "normal_map",
+    "solid_texture", "ao_map", "light.spot", "light.directional", "shadow_map", "shadow.ray",
+})
+
 
 class RendererUnavailable(RuntimeError):
     """The renderer cannot start on this machine; the message says what to install."""

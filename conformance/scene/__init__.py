@@ -18,9 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from conformance.scene import textures
+from conformance.scene import budgets, files, textures, validate
 from oracle import primitives
 from oracle import scene as osc
+from oracle.limits import RADIANCE_MAX, FieldError
 from oracle.transform import compose, rodrigues, rotate_x, rotate_y, rotate_z, scale, translate
 
 if sys.version_info >= (3, 11):
@@ -106,8 +107,8 @@ _TEXTURE = {
     "width": F("int", 64, lo=1, hi=textures.MAX_TEXTURE_SIDE, doc="procedural width"),
     "height": F("int", 64, lo=1, hi=textures.MAX_TEXTURE_SIDE, doc="procedural height"),
     "checks": F("int", 8, lo=1, hi=4096, doc="checker squares / stripes per side"),
-    "color0": F("color", 1.0, lo=0.0),
-    "color1": F("color", 0.0, lo=0.0),
+    "color0": F("color", 1.0, lo=0.0, hi=RADIANCE_MAX),
+    "color1": F("color", 0.0, lo=0.0, hi=RADIANCE_MAX),
     "srgb": F("bool", True, doc="file textures: decode sRGB to linear"),
     "relief": F("float", 1.0, lo=0.0, hi=1000.0, doc="ao_bumps: bump height in texels"),
     "min_filter": F("str", "linear_mipmap_linear", choices=osc.MIN_FILTERS),
@@ -125,16 +126,16 @@ _MATERIAL = {
     "bump_scale": F("float", 1.0, lo=-1000.0, hi=1000.0, doc="c1 = c2 of the seed's dp/du, dp/dv"),
     "normal_map": F("str", None, doc="a tangent-space normal-map texture"),
     "environment": F("str", None, doc="a key of [environments]: adds reflectivity x env(reflect(-v, n))"),
-    "reflectivity": F("color", 1.0, lo=0.0),
+    "reflectivity": F("color", 1.0, lo=0.0, hi=RADIANCE_MAX),
     "solid": F("str", None, choices=osc.SOLID_TEXTURES, doc="a 3-D procedural texture as kd"),
     "solid_scale": F("float", 1.0, lo=0.0, lo_open=True),
-    "solid_color0": F("color", [0.9, 0.9, 0.85], lo=0.0),
-    "solid_color1": F("color", [0.25, 0.2, 0.2], lo=0.0),
+    "solid_color0": F("color", [0.9, 0.9, 0.85], lo=0.0, hi=RADIANCE_MAX),
+    "solid_color1": F("color", [0.25, 0.2, 0.2], lo=0.0, hi=RADIANCE_MAX),
     "ao": F("str", None, doc="an ambient-occlusion texture (red channel) scaling k_a I_a"),
-    "color": F("color", 1.0, lo=0.0, doc="unlit color"),
-    "ka": F("color", 0.1, lo=0.0, doc="ambient coefficient"),
-    "kd": F("color", 0.7, lo=0.0, doc="diffuse coefficient"),
-    "ks": F("color", 0.5, lo=0.0, doc="specular coefficient"),
+    "color": F("color", 1.0, lo=0.0, hi=RADIANCE_MAX, doc="unlit color"),
+    "ka": F("color", 0.1, lo=0.0, hi=RADIANCE_MAX, doc="ambient coefficient"),
+    "kd": F("color", 0.7, lo=0.0, hi=RADIANCE_MAX, doc="diffuse coefficient"),
+    "ks": F("color", 0.5, lo=0.0, hi=RADIANCE_MAX, doc="specular coefficient"),
     "shininess": F("float", 32.0, lo=0.0, hi=10000.0, doc="Blinn-Phong exponent p"),
     "shading": F("str", "phong", choices=("flat", "gouraud", "phong")),
     "specular_gate": F("bool", False, doc="zero specular where n.l <= 0 (OpenGL)"),
@@ -159,12 +160,12 @@ _LIGHT = {
     "target": F("vec3", None, doc="spot: where the cone points"),
     "direction": F("vec3", None, doc="directional: the direction light travels"),
     "cutoff_deg": F("float", 30.0, lo=0.0, hi=90.0, lo_open=True, hi_open=True, doc="spot: cone half-angle"),
-    "intensity": F("color", 1.0, lo=0.0, doc="I in I / r^2 (directional: irradiance)"),
+    "intensity": F("color", 1.0, lo=0.0, hi=RADIANCE_MAX, doc="I in I / r^2 (directional: irradiance)"),
     "shadow": F("table", None, sub=_SHADOW, doc="absent: the light casts no shadow"),
 }
 
 _CHECK = {
-    "metric": F("str", required=True),
+    "metric": F("str", required=True, doc="a metric of Checks and their sources"),
     "min": F("float", None),
     "max": F("float", None),
     "source": F("str", required=True, doc="where the threshold comes from"),
@@ -173,14 +174,15 @@ _CHECK = {
 }
 
 SCHEMA: dict[str, F] = {
-    "name": F("str", None, doc="defaults to the file name"),
+    "name": F("str", None,
+              doc="defaults to the file name; 1-100 letters, digits, `_`, `-`, `.` (no leading `.`, no `..`)"),
     "description": F("str", ""),
     "topic": F("str", required=True, doc="the seed section this scene exercises"),
-    "requires": F("list[str]", [], doc="capabilities a renderer needs to draw the scene"),
+    "requires": F("list[str]", [], doc="capabilities a renderer needs to draw the scene (see Capabilities)"),
     "reference": F("str", "none", choices=("none", "lanczos3", "gaussian"),
                    doc="also store a band-limited reference (64 spp, filtered) for aliasing metrics"),
-    "ambient": F("color", 0.0, lo=0.0, doc="ambient intensity I_a"),
-    "background": F("color", 0.0, lo=0.0, doc="linear RGB of empty pixels"),
+    "ambient": F("color", 0.0, lo=0.0, hi=RADIANCE_MAX, doc="ambient intensity I_a"),
+    "background": F("color", 0.0, lo=0.0, hi=RADIANCE_MAX, doc="linear RGB of empty pixels"),
     "image": F("table", required=True, sub={
         "width": F("int", required=True, lo=1, hi=osc.MAX_IMAGE_SIDE),
         "height": F("int", required=True, lo=1, hi=osc.MAX_IMAGE_SIDE),
@@ -414,10 +416,14 @@ def _implicit_mesh(m: dict[str, Any], v: _Validator, path: str):
 
     if m["implicit"] is None or m["bounds"] is None:
         raise v.fail(path, "primitive = 'implicit' needs implicit (an expression) and bounds")
+    stats: dict[str, int] = {}
     try:
-        field_fn = parse(m["implicit"])
+        field_fn = parse(m["implicit"], stats)
     except ExprError as e:
         raise v.fail(f"{path}.implicit", str(e)) from None
+    too_much = validate.implicit_problem(m["resolution"], stats["nodes"])
+    if too_much:
+        raise v.fail(f"{path}.resolution", too_much)
     b = np.array(m["bounds"], dtype=np.float64)
     if b.shape != (2, 3) or np.any(b[1] <= b[0]):
         raise v.fail(f"{path}.bounds",
@@ -429,13 +435,13 @@ def _implicit_mesh(m: dict[str, Any], v: _Validator, path: str):
     return pos, idx.astype(np.int64), normals
 
 
-def _texture(name: str, t: dict[str, Any], v: _Validator, source: Path) -> osc.Texture:
+def _texture(name: str, t: dict[str, Any], v: _Validator, source: Path, texels_left: int) -> osc.Texture:
     path = f"textures.{name}"
     if (t["procedural"] is None) == (t["file"] is None):
         raise v.fail(path, "give exactly one of procedural or file")
     if t["file"] is not None:
         try:
-            img = textures.read_image(textures.contained_path(source, t["file"]), t["srgb"])
+            img = textures.read_image(textures.contained_path(source, t["file"]), t["srgb"], texels_left)
         except ValueError as e:
             raise v.fail(f"{path}.file", str(e)) from None
     else:
@@ -476,12 +482,21 @@ def _mesh_file(m: dict[str, Any], v: _Validator, path: str, source: Path):
         p = textures.contained_path(source, m["file"])
     except ValueError as e:
         raise v.fail(f"{path}.file", str(e)) from None
-    if not p.is_file():
+    if not p.exists():
         raise v.fail(f"{path}.file", f"{m['file']!r} does not exist next to the scene")
     try:
-        mesh = trimesh.load(p, force="mesh", process=False)
+        data = files.read_regular(p, files.MAX_MESH_FILE_BYTES, "mesh file")
+    except files.FileRefused as e:
+        raise v.fail(f"{path}.file", str(e)) from None
+    import io
+
+    try:
+        mesh = trimesh.load(io.BytesIO(data), file_type=p.suffix.lstrip(".").lower() or None, force="mesh",
+                            process=False)
         pos = np.asarray(mesh.vertices, dtype=np.float64)
         idx = np.asarray(mesh.faces, dtype=np.int64)
+    except MemoryError:
+        raise
     except Exception as e:  # noqa: BLE001 - any parser failure is a bad file
         raise v.fail(f"{path}.file", f"{m['file']!r} is not a readable mesh ({type(e).__name__}: {e})") from None
     if pos.ndim != 2 or pos.shape[1:] != (3,) or not len(pos) or idx.ndim != 2 or idx.shape[1:] != (3,) or not len(idx):
@@ -565,17 +580,54 @@ def _mesh(m: dict[str, Any], materials: dict[str, osc.Material], texs: dict[str,
         raise v.fail(path, str(e)) from None
 
 
+def _read_toml(text: str, v: _Validator) -> dict[str, Any]:
+    depth = validate.toml_nesting(text)
+    if depth > validate.MAX_TOML_NESTING:
+        raise SceneError(f"{v.source}: arrays or inline tables nested more than {validate.MAX_TOML_NESTING} deep "
+                         f"(accepted: 1-{validate.MAX_TOML_NESTING}; the scene format needs at most 3)")
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"{v.source}: not valid TOML: {e}") from None
+    except RecursionError:
+        raise SceneError(f"{v.source}: nested too deeply for the TOML parser") from None
+
+
+def _whole_scene_checks(d: dict[str, Any], v: _Validator) -> int:
+    """Vocabularies, SSIM's window and the budgets (validate.py); returns the texels left."""
+    for fld, msg in validate.vocabulary_problems(d):
+        raise v.fail(fld, msg)
+    for problem in (validate.ssim_problem(d), validate.sample_problem(d)):
+        if problem:
+            raise v.fail(*problem)
+    problems, used = validate.texture_problems(d)
+    for fld, msg in problems:
+        raise v.fail(fld, msg)
+    return budgets.TEXEL_BUDGET - used
+
+
+def _field_in_file(e: FieldError, d: dict[str, Any]) -> str:
+    """A FieldError's field as the scene file names it (a mesh's material by its name)."""
+    import re
+
+    m = re.fullmatch(r"meshes\[(\d+)\]\.material\.(\w+)", e.field)
+    if m:
+        return f"materials.{d['meshes'][int(m.group(1))]['material']}.{m.group(2)}"
+    return e.field
+
+
 def parse_scene(text: str, source: str = "<string>", name: str | None = None) -> SceneFile:
     """Parse and validate scene TOML text; ``source`` names the file in error messages."""
     v = _Validator(source)
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise SceneError(f"{source}: not valid TOML: {e}") from None
+    raw = _read_toml(text, v)
     if not raw:
         raise SceneError(f"{source}: the file is empty (a scene needs topic, image, camera, materials, meshes)")
     d = v.table(raw, "", SCHEMA)
     name = d["name"] or name or Path(source).stem
+    bad_name = validate.name_problem(name)
+    if bad_name:
+        raise v.fail("name", bad_name + ("" if d["name"] else " (from the file name)"))
+    texels_left = _whole_scene_checks(d, v)
     cam = d["camera"]
     if cam["far"] <= cam["near"]:
         raise v.fail("camera.far", f"must be greater than camera.near = {cam['near']:g}, got {cam['far']:g}")
@@ -585,7 +637,11 @@ def parse_scene(text: str, source: str = "<string>", name: str | None = None) ->
                             ortho_height=cam["ortho_height"])
     except ValueError as e:
         raise v.fail("camera", str(e)) from None
-    texs = {tname: _texture(tname, t, v, Path(source)) for tname, t in d["textures"].items()}
+    texs = {}
+    for tname, t in d["textures"].items():
+        texs[tname] = _texture(tname, t, v, Path(source), texels_left)
+        if t["file"] is not None:
+            texels_left -= texs[tname].image.shape[0] * texs[tname].image.shape[1]
     envs = {}
     for ename, e in d["environments"].items():
         kind, img = textures.environment(e["procedural"], e["size"])
@@ -613,6 +669,8 @@ def parse_scene(text: str, source: str = "<string>", name: str | None = None) ->
                           meshes=meshes, lights=lights, ambient=d["ambient"], background=d["background"],
                           samples=img["samples"], subpixel_bits=img["subpixel_bits"],
                           requires=tuple(d["requires"]))
+    except FieldError as e:
+        raise v.fail(_field_in_file(e, d), e.reason) from None
     except ValueError as e:
         raise v.fail("image", str(e)) from None
     checks = []
@@ -631,7 +689,8 @@ def _render_hash(d: dict[str, Any], source: Path) -> str:
     h = hashlib.sha256(json.dumps(keep, sort_keys=True, default=str).encode())
     for t in [*d["textures"].values(), *d["meshes"]]:
         if t.get("file"):
-            h.update(textures.contained_path(source, t["file"]).read_bytes())
+            limit = files.MAX_TEXTURE_FILE_BYTES if "srgb" in t else files.MAX_MESH_FILE_BYTES
+            h.update(files.read_regular(textures.contained_path(source, t["file"]), limit))
     return h.hexdigest()
 
 
@@ -641,18 +700,20 @@ def scene_names() -> list[str]:
 
 
 def load_scene(name_or_path: str | Path) -> SceneFile:
-    """Load a canonical scene by name, or any scene file by path."""
+    """Load a canonical scene by name, or any scene file by path (a regular file of at most
+    ``files.MAX_SCENE_BYTES``; FIFOs, devices and directories are refused unopened)."""
     p = Path(name_or_path)
     if p.suffix != ".toml":
+        bad = validate.name_problem(str(name_or_path))
         p = SCENES_DIR / f"{name_or_path}.toml"
-        if not p.exists():
+        if bad or not p.exists():
             raise SceneError(f"unknown scene {str(name_or_path)!r}"
                              f"{_Validator.suggest(str(name_or_path), scene_names())}; "
                              f"known: {', '.join(scene_names())}")
     try:
-        data = p.read_bytes()
-    except OSError as e:
-        raise SceneError(f"{p}: cannot read: {e.strerror}") from None
+        data = files.read_regular(p, files.MAX_SCENE_BYTES, "scene file")
+    except files.FileRefused as e:
+        raise SceneError(f"{p}: {e}") from None
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
@@ -660,28 +721,46 @@ def load_scene(name_or_path: str | Path) -> SceneFile:
     return parse_scene(text, source=str(p), name=p.stem)
 
 
+def _check_pattern(pat: str) -> None:
+    if pat.endswith(".toml"):
+        return
+    if "/" in pat or "\\" in pat or ".." in pat or "\0" in pat:
+        raise SceneError(f"--scene {pat!r}: a scene name or glob must not contain '/', '\\' or '..' "
+                         "(names are letters, digits, '_', '-', '.'; give a path ending in .toml for a file)")
+
+
 def select_scenes(patterns: list[str] | None) -> list[SceneFile]:
-    """Scenes matching names, globs (fnmatch) or .toml paths; all canonical scenes if None."""
+    """Scenes matching names, globs (fnmatch) or .toml paths; all canonical scenes if None.
+
+    Two different files that define the same scene name are an error naming both (one
+    would silently replace the other's results and golden); the same file twice is one."""
     import fnmatch
 
     if not patterns:
-        return [load_scene(n) for n in scene_names()]
-    out: list[SceneFile] = []
-    names = scene_names()
-    for pat in patterns:
-        if pat.endswith(".toml"):
-            out.append(load_scene(pat))
-            continue
-        hits = [n for n in names if fnmatch.fnmatchcase(n, pat)]
-        if not hits:
-            raise SceneError(f"--scene {pat!r} matches no scene{_Validator.suggest(pat, names)}; "
-                             f"known: {', '.join(names)}")
-        out.extend(load_scene(n) for n in hits)
-    seen, uniq = set(), []
+        out = [load_scene(n) for n in scene_names()]
+    else:
+        out = []
+        names = scene_names()
+        for pat in patterns:
+            _check_pattern(pat)
+            if pat.endswith(".toml"):
+                out.append(load_scene(pat))
+                continue
+            hits = [n for n in names if fnmatch.fnmatchcase(n, pat)]
+            if not hits:
+                raise SceneError(f"--scene {pat!r} matches no scene{_Validator.suggest(pat, names)}; "
+                                 f"known: {', '.join(names)}")
+            out.extend(load_scene(n) for n in hits)
+    seen: dict[str, SceneFile] = {}
+    uniq = []
     for s in out:
-        if s.name not in seen:
-            seen.add(s.name)
+        first = seen.get(s.name)
+        if first is None:
+            seen[s.name] = s
             uniq.append(s)
+        elif first.path.resolve() != s.path.resolve():
+            raise SceneError(f"two scene files define the scene name {s.name!r}: {first.path} and {s.path} "
+                             "(give one of them another name = \"...\")")
     return uniq
 
 

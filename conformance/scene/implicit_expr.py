@@ -6,7 +6,9 @@ A scene's ``implicit`` field is a string such as::
 
 parsed by a recursive-descent parser into a field ``f(p)`` (inside is ``f < 0``). Only
 the names in ``SHAPES`` and ``OPERATORS`` exist; numbers and lists of numbers are the
-only literals. Nothing is evaluated as Python, so a scene file stays data.
+only literals. Nothing is evaluated as Python, so a scene file stays data. Expressions
+nest at most ``MAX_DEPTH`` calls or lists deep and hold at most ``MAX_NODES`` calls (the
+parser and the field it builds are recursive; the meshing cost is resolution^3 x nodes).
 """
 
 from __future__ import annotations
@@ -47,6 +49,10 @@ OPERATORS: dict[str, tuple[int, Callable[..., Field]]] = {
     "smooth_difference": (3, lambda a, b, k: lambda p: imp.smooth_difference(a(p), b(p), k)),
 }
 
+MAX_DEPTH = 32
+MAX_NODES = 256
+MAX_LENGTH = 65536
+
 _TOKEN = re.compile(r"\s*(?:([A-Za-z_][A-Za-z_0-9]*)|([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)|(.))")
 
 
@@ -66,10 +72,13 @@ class _Parser:
             elif m.group(3) and not m.group(3).isspace():
                 self.toks.append(("sym", m.group(3), m.start(3)))
         self.i = 0
+        self.depth = 0
+        self.nodes = 0
 
     def err(self, msg: str) -> ExprError:
         pos = self.toks[self.i][2] if self.i < len(self.toks) else len(self.text)
-        return ExprError(f"{msg} at character {pos} of {self.text!r}")
+        shown = self.text if len(self.text) <= 120 else self.text[:100] + "..."
+        return ExprError(f"{msg} at character {pos} of {shown!r}")
 
     def peek(self) -> tuple[str, str, int] | None:
         return self.toks[self.i] if self.i < len(self.toks) else None
@@ -81,6 +90,15 @@ class _Parser:
         self.i += 1
 
     def value(self):
+        self.depth += 1
+        try:
+            if self.depth > MAX_DEPTH:
+                raise self.err(f"nested more than {MAX_DEPTH} deep (calls and lists; accepted depth: 1-{MAX_DEPTH})")
+            return self._value()
+        finally:
+            self.depth -= 1
+
+    def _value(self):
         t = self.peek()
         if t is None:
             raise self.err("unexpected end")
@@ -114,6 +132,9 @@ class _Parser:
             hint = f" (did you mean '{close[0]}'?)" if close else ""
             raise self.err(f"unknown function {name!r}{hint}; known: {', '.join([*SHAPES, *OPERATORS])}")
         self.i += 1
+        self.nodes += 1
+        if self.nodes > MAX_NODES:
+            raise self.err(f"more than {MAX_NODES} shapes and operators (accepted: 1-{MAX_NODES})")
         self.take("(")
         args = [self.value()]
         while self.peek() is not None and self.peek()[1] == ",":
@@ -134,16 +155,21 @@ class _Parser:
             raise self.err(f"{name}: {e}") from None
 
 
-def parse(text: str) -> Field:
-    """Parse an implicit expression into a vectorized field ``f(p)``, p (..., 3)."""
+def parse(text: str, stats: dict[str, int] | None = None) -> Field:
+    """Parse an implicit expression into a vectorized field ``f(p)``, p (..., 3); ``stats``
+    (if given) receives ``nodes`` (shapes and operators) and ``depth``."""
     if not isinstance(text, str) or not text.strip():
         raise ExprError("an implicit expression must be a non-empty string")
+    if len(text) > MAX_LENGTH:
+        raise ExprError(f"an implicit expression must be at most {MAX_LENGTH} characters, got {len(text)}")
     p = _Parser(text)
     f = p.value()
     if not callable(f):
         raise p.err("the expression must be a shape or an operator, not a number")
     if p.peek() is not None:
         raise p.err("unexpected text after the expression")
+    if stats is not None:
+        stats["nodes"] = p.nodes
     try:  # validate arguments now (e.g. a negative radius) rather than at meshing time
         f(np.zeros((1, 3)))
     except ValueError as e:

@@ -86,29 +86,75 @@ def contained_path(scene_file: Path, rel: str) -> Path:
     return p
 
 
-def read_image(path: Path, srgb: bool = True) -> NDArray[np.float64]:
-    """Read an 8- or 16-bit PNG (gray, RGB or RGBA) as linear float RGB, row 0 at the top."""
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: Channels per PNG color type (PNG specification, section 11.2.2 "IHDR Image header").
+PNG_CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
+
+
+def png_header(data: bytes, name: str) -> tuple[int, int, int, int]:
+    """(width, height, bit depth, channels) from a PNG's IHDR chunk, before any decoding
+    (PNG specification 11.2.2: the first chunk, 4-byte big-endian width and height, then
+    bit depth and color type). Raises ValueError for anything that is not a PNG."""
+    import struct
+
+    if not data.startswith(PNG_SIGNATURE):
+        raise ValueError(f"{name} is not a readable image (textures must be PNG files; the PNG signature "
+                         "is missing)")
+    if len(data) < 33 or data[12:16] != b"IHDR":
+        raise ValueError(f"{name} is not a readable image (PNG without an IHDR header chunk)")
+    w, h, depth, ctype = struct.unpack(">IIBB", data[16:26])
+    if ctype not in PNG_CHANNELS or depth not in (1, 2, 4, 8, 16) or w < 1 or h < 1:
+        raise ValueError(f"{name} is not a readable image (PNG header: {w}x{h}, bit depth {depth}, "
+                         f"color type {ctype})")
+    return w, h, depth, PNG_CHANNELS[ctype]
+
+
+def read_image(path: Path, srgb: bool = True, max_texels: int | None = None) -> NDArray[np.float64]:
+    """Read an 8- or 16-bit PNG (gray, RGB or RGBA) as linear float RGB, row 0 at the top.
+
+    Only a regular file of at most ``files.MAX_TEXTURE_FILE_BYTES`` is read, and its size
+    once decoded is taken from the header first: sides above ``MAX_TEXTURE_SIDE`` or more
+    than ``max_texels`` texels are refused before decoding."""
     import imageio.v3 as iio
 
-    try:
-        data = path.read_bytes()
-    except OSError as e:
-        raise ValueError(f"cannot read {path.name}: {e.strerror}") from None
+    from conformance.scene.files import MAX_TEXTURE_FILE_BYTES, read_regular
+
+    data = read_regular(path, MAX_TEXTURE_FILE_BYTES, "texture")
     if not data:
         raise ValueError(f"{path.name} is empty (0 bytes)")
+    w, h, _depth, _ch = png_header(data, path.name)
+    if max(w, h) > MAX_TEXTURE_SIDE:
+        raise ValueError(f"{path.name}: sides must be in [1, {MAX_TEXTURE_SIDE}], got {w}x{h} (from the PNG header)")
+    if max_texels is not None and w * h > max_texels:
+        raise ValueError(f"{path.name}: {w}x{h} = {w * h:,} texels (from the PNG header) exceeds the scene's "
+                         f"texel budget, {max_texels:,} texels left (docs/SCENE_FORMAT.md, \"Limits and budgets\")")
     try:
-        img = np.asarray(iio.imread(data, extension=path.suffix or ".png"))
+        img = np.asarray(iio.imread(data, extension=".png"))
+    except MemoryError:
+        raise
     except Exception as e:  # noqa: BLE001 - any decoder failure is a corrupt file
         raise ValueError(f"{path.name} is not a readable image ({type(e).__name__}: {e})") from None
     if img.ndim == 2:
         img = np.repeat(img[..., None], 3, axis=2)
-    if img.ndim != 3 or img.shape[2] not in (3, 4) or min(img.shape[:2]) < 1:
-        raise ValueError(f"{path.name}: expected an RGB image, got shape {img.shape}")
-    if max(img.shape[:2]) > MAX_TEXTURE_SIDE:
-        raise ValueError(f"{path.name}: sides must be <= {MAX_TEXTURE_SIDE}, got {img.shape[1]}x{img.shape[0]}")
+    if img.ndim != 3 or img.shape[2] not in (2, 3, 4) or img.shape[:2] != (h, w):
+        raise ValueError(f"{path.name}: expected a {w}x{h} image as its header says, got shape {img.shape}")
+    if img.shape[2] == 2:  # gray + alpha
+        img = np.repeat(img[..., :1], 3, axis=2)
     scale = 65535.0 if img.dtype == np.uint16 else 255.0
     v = img[..., :3].astype(np.float64) / scale
     return srgb_decode(v) if srgb else v
+
+
+def ao_lookups(width: int, height: int, checks: int) -> int:
+    """Bilinear lookups :func:`ao_bumps` makes: 16 directions x ``floor(2 width / checks)``
+    steps of half a texel up to ``width / checks`` texels, per texel."""
+    return width * height * 16 * int(np.floor((width / checks) / 0.5))
+
+
+def environment_texels(kind: str, size: int) -> int:
+    """Texels :func:`environment` builds, intermediates included (the sphere map samples a
+    4 size x 2 size latitude-longitude image)."""
+    return {"cube_faces": 6 * size * size, "sky_latlong": 2 * size * size}.get(kind, 9 * size * size)
 
 
 def height_bumps(width: int, height: int, checks: int) -> NDArray[np.float64]:

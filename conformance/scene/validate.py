@@ -1,0 +1,145 @@
+"""Whole-scene checks of a parsed scene file, beyond each field's own type and range.
+
+* **Nesting**: :func:`toml_nesting` measures the deepest ``[`` / ``{`` nesting of TOML
+  text (outside strings and comments) before it is parsed; tomllib is recursive, and a
+  file nested a few thousand deep would raise RecursionError inside it.
+* **Names**: a scene name becomes a golden file name and a frames folder: it must be
+  :data:`NAME_RE`, so it can never hold a path separator or ``..``.
+* **Vocabularies**: ``requires`` against ``conformance.renderers.base.CAPABILITIES`` and
+  check metrics against ``conformance.judging.metrics.CHECK_METRICS``, with a did-you-mean.
+* **Budgets** (:mod:`conformance.scene.budgets`): samples, texels, procedural texture
+  cost and implicit-surface evaluation cost, checked before anything is generated.
+"""
+
+from __future__ import annotations
+
+import difflib
+import re
+from typing import Any
+
+from conformance.scene import budgets, textures
+
+#: The schema needs at most 3 levels (a matrix in an array of tables); 32 leaves room.
+MAX_TOML_NESTING = 32
+
+#: A scene name: letters, digits, ``_``, ``-`` and ``.``, not starting with ``.``, <= 100.
+NAME_RE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,99}")
+
+_TOML_TOKENS = re.compile(r'#[^\n]*|"""(?:\\.|[^\\])*?"""|\'\'\'.*?\'\'\'|"(?:\\.|[^"\\\n])*"|\'[^\'\n]*\'|[\[\]{}]',
+                          re.S)
+
+
+def toml_nesting(text: str, limit: int = MAX_TOML_NESTING) -> int:
+    """The deepest bracket nesting of TOML text, counted up to ``limit + 1`` (strings and
+    comments skipped; table headers ``[a]`` and ``[[a]]`` count like arrays)."""
+    if text.count("[") + text.count("{") <= limit:
+        return 0
+    depth = best = 0
+    for m in _TOML_TOKENS.finditer(text):
+        t = m.group()
+        if t in ("[", "{"):
+            depth += 1
+            if depth > best:
+                best = depth
+                if best > limit:
+                    return best
+        elif t in ("]", "}"):
+            depth = max(0, depth - 1)
+    return best
+
+
+def suggest(key: str, options) -> str:
+    close = difflib.get_close_matches(key, list(options), n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def name_problem(name: str) -> str:
+    """Why ``name`` cannot be a scene name ("" when it can)."""
+    if NAME_RE.fullmatch(name) and ".." not in name:
+        return ""
+    return (f"a scene name must be 1-100 letters, digits, '_', '-' or '.', not start with '.' and not "
+            f"contain '..' (it names the golden file and the frames folder), got {name!r}")
+
+
+def vocabulary_problems(d: dict[str, Any]) -> list[tuple[str, str]]:
+    """(field, message) for each unknown capability in ``requires`` and unknown check metric."""
+    from conformance.judging.metrics import CHECK_METRICS
+    from conformance.renderers.base import CAPABILITIES
+
+    out = []
+    for i, cap in enumerate(d["requires"]):
+        if cap not in CAPABILITIES:
+            out.append((f"requires[{i}]", f"unknown capability {cap!r}{suggest(cap, CAPABILITIES)}; known: "
+                                          f"{', '.join(sorted(CAPABILITIES))}"))
+    for i, c in enumerate(d["checks"]):
+        if c["metric"] not in CHECK_METRICS:
+            out.append((f"checks[{i}].metric", f"unknown metric {c['metric']!r}{suggest(c['metric'], CHECK_METRICS)}; "
+                                               f"known: {', '.join(CHECK_METRICS)}"))
+    return out
+
+
+def ssim_problem(d: dict[str, Any]) -> tuple[str, str] | None:
+    """A check on SSIM for an image SSIM cannot score (a side below its 7 px window)."""
+    from conformance.judging.metrics import SSIM_MIN_SIDE
+
+    w, h = d["image"]["width"], d["image"]["height"]
+    if min(w, h) >= SSIM_MIN_SIDE:
+        return None
+    for i, c in enumerate(d["checks"]):
+        if c["metric"] == "ssim":
+            return (f"checks[{i}].metric", f"SSIM needs images of at least {SSIM_MIN_SIDE} px per side (its "
+                                           f"window), the image is {w}x{h}: such images are judged without SSIM; "
+                                           "check max_abs or color_p99_abs instead")
+    return None
+
+
+def sample_problem(d: dict[str, Any]) -> tuple[str, str] | None:
+    """width x height x samples per pixel (x 64 with a band-limited reference) over budget."""
+    from oracle.raster import parse_samples
+
+    img = d["image"]
+    try:
+        _, n_s = parse_samples(img["samples"])
+    except ValueError:
+        return None  # the scene constructor reports the bad name
+    per_px = max(n_s, 64 if d["reference"] != "none" else 1)
+    total = img["width"] * img["height"] * per_px
+    if total <= budgets.SAMPLE_BUDGET:
+        return None
+    what = (f"width x height x samples = {img['width']} x {img['height']} x {per_px}"
+            + (" (the band-limited reference takes 64 per pixel)" if per_px > n_s else ""))
+    return "image", budgets.over(what, total, budgets.SAMPLE_BUDGET,
+                                 f"{budgets.BYTES_PER_SAMPLE} bytes per sample, {budgets.MEMORY_BASIS}",
+                                 "lower the resolution or the samples")
+
+
+def texture_problems(d: dict[str, Any]) -> tuple[list[tuple[str, str]], int]:
+    """Budget problems of procedural textures and environments, and the texels they use."""
+    out, used = [], 0
+    for name, t in d["textures"].items():
+        if t["procedural"] is None:
+            continue
+        used += t["width"] * t["height"]
+        if t["procedural"] == "ao_bumps":
+            n = textures.ao_lookups(t["width"], t["height"], t["checks"])
+            if n > budgets.AO_LOOKUP_BUDGET:
+                out.append((f"textures.{name}", budgets.over(
+                    "ao_bumps lookups: width x height x 16 directions x 2 width / checks steps", n,
+                    budgets.AO_LOOKUP_BUDGET, budgets.TIME_BASIS, "lower width and height or raise checks")))
+    for e in d["environments"].values():
+        used += textures.environment_texels(e["procedural"], e["size"])
+    if used > budgets.TEXEL_BUDGET:
+        out.append(("textures", budgets.over("texels of the procedural textures and environments", used,
+                                             budgets.TEXEL_BUDGET,
+                                             f"{budgets.BYTES_PER_TEXEL} bytes per texel, {budgets.MEMORY_BASIS}",
+                                             "make them smaller")))
+    return out, used
+
+
+def implicit_problem(resolution: int, nodes: int) -> str:
+    """The evaluation budget of an implicit mesh ("" within it)."""
+    n = resolution ** 3 * nodes
+    if n <= budgets.IMPLICIT_EVAL_BUDGET:
+        return ""
+    return budgets.over(f"resolution^3 x expression nodes = {resolution}^3 x {nodes}", n,
+                        budgets.IMPLICIT_EVAL_BUDGET, budgets.TIME_BASIS, "lower resolution or simplify the expression")
