@@ -120,3 +120,37 @@ def test_minimal_scene_of_the_reference_loads():
     text = doc.split("```toml\n", 1)[1].split("```", 1)[0]
     sf = parse_scene(text, "minimal.toml")
     assert sf.checks[0].metric == "coverage_diff_px"
+
+
+def test_capability_vocabulary_covers_every_builtin_renderer_and_canonical_scene():
+    # the vocabulary `requires` is checked against must hold what the renderers declare
+    import importlib
+
+    from conformance.renderers import BUILTIN
+    from conformance.renderers.base import CAPABILITIES
+
+    for name, spec in BUILTIN.items():
+        mod, cls = spec.split(":")
+        caps = set(getattr(importlib.import_module(mod), cls).capabilities)
+        assert caps <= CAPABILITIES, f"{name} declares capabilities outside the vocabulary: {caps - CAPABILITIES}"
+    for n in scene_names():
+        assert set(load_scene(n).requires) <= CAPABILITIES, n
+
+
+def test_check_metric_vocabulary_is_what_the_judge_measures():
+    # every metric the judge can produce is in CHECK_METRICS, and compare() produces all of its own
+    import numpy as np
+
+    from conformance.judging.metrics import CHECK_METRICS, COMPARE_METRICS, compare
+    from conformance.runner import judge
+    from oracle.pipeline import render
+
+    sf = load_scene("texture_minification_trilinear")  # textured, with a band-limited reference
+    fr = render(sf.scene)
+    m, _ = compare(fr, fr)
+    assert set(m) == set(COMPARE_METRICS)
+    _, measured, _, _ = judge(sf, "oracle", fr, fr)
+    assert set(measured) <= set(CHECK_METRICS), set(measured) - set(CHECK_METRICS)
+    assert {"texture_band_outside_px", "min_color"} <= set(measured)
+    small = type(fr)(color=np.zeros((5, 9, 3), np.float32), depth=np.full((5, 9), np.inf, np.float32))
+    assert "ssim" not in compare(small, small)[0]  # below SSIM's 7 px window: judged without it
