@@ -101,7 +101,10 @@ def _setup(scene: Scene, view: NDArray, proj: NDArray) -> tuple[list[_MeshData],
         if mesh.material.needs_normals:
             n = mesh.normals if mesh.normals is not None else vertex_normals(
                 mesh.positions, mesh.indices)
-            normals = normalize(n @ normal_matrix(mesh.model).T)
+            nm = n @ normal_matrix(mesh.model).T
+            if np.any(np.sum(nm * nm, axis=-1) < 1e-20):  # a large scale shrinks them: rescale, same directions
+                nm = n @ (normal_matrix(mesh.model) / np.max(np.abs(normal_matrix(mesh.model)))).T
+            normals = normalize(nm)
         data.append(_MeshData(world[:, :3] / world[:, 3:], eye[:, 2] / eye[:, 3], normals))
     return data, clips
 
