@@ -553,6 +553,10 @@ def _mesh(m: dict[str, Any], materials: dict[str, osc.Material], texs: dict[str,
             if k == "colors":
                 colors = a
             else:
+                short = np.nonzero(np.sqrt(np.sum(a * a, axis=1)) < 1e-12)[0]
+                if len(short):
+                    raise v.fail(f"{path}.normals[{short[0]}]", f"a normal must have a length >= 1e-12 (it is "
+                                                                f"normalized), got {a[short[0]].tolist()}")
                 normals = a
     if m["uvs"] is not None:
         uvs = np.array(m["uvs"], dtype=np.float64)

@@ -126,6 +126,11 @@ CASES = {
     "shadow_extent_denormal": (LIT.replace("INTENSITY", "1").replace("position = [0, 0, 1]",
                                                                      'type = "directional"\ndirection = [0, 0, -1]')
                                + "[lights.shadow]\nextent = 1e-320\n", ["lights[0].shadow.extent", "must be >="]),
+    "zero_length_normal": (LIT.replace("INTENSITY", "1").replace(
+        "indices = [[0, 1, 2]]", "indices = [[0, 1, 2]]\nnormals = [[0, 0, 1], [0, 0, 0], [0, 0, 1]]"),
+        ["meshes[0].normals[1]", "length >= 1e-12", "[0.0, 0.0, 0.0]"]),
+    "light_on_the_surface": (LIT.replace("INTENSITY", "1").replace("[0, 0, 1]", "[0.25, 0.25, 0]"),
+                             ["lights[0].position", "lies on mesh 'tri' (distance 0)"]),
     # vocabularies, with a did-you-mean
     "misspelled_capability": (_edit('topic = "t"', 'topic = "t"\nrequires = ["coverage", "perspectiv"]'),
                               ["field 'requires[1]'", "unknown capability 'perspectiv'", "did you mean 'perspective'"]),
@@ -263,6 +268,17 @@ def test_extreme_but_finite_values_render_finite(edit, tmp_path):
 
     fr = render(parse_scene(_edit(*edit), str(tmp_path / "x.toml")).scene)
     assert np.all(np.isfinite(fr.color)) and not np.any(np.isnan(fr.depth))
+
+
+def test_lit_mesh_scaled_by_1e13_renders():
+    # its normal matrix shrinks normals to 1e-13: the oracle rescales it instead of refusing to normalize
+    from conformance.scene import parse_scene
+    from oracle.pipeline import render
+
+    text = LIT.replace("INTENSITY", "1").replace("[0, 0, 1]", "[0, 0, 3e13]") + "[meshes.transform]\nscale = 1e13\n"
+    text = text.replace("eye = [0, 0, 2]", "eye = [0, 0, 2e13]").replace("[camera]", "[camera]\nfar = 1e15")
+    fr = render(parse_scene(text, "big.toml").scene)
+    assert np.all(np.isfinite(fr.color)) and fr.aovs["mask"].sum() > 100 and fr.color.max() > 0
 
 
 def test_bright_light_within_float32_renders_finite():
