@@ -112,6 +112,23 @@ def test_inside_matches_coverage_mask():
     assert np.array_equal(ins.astype(bool), m)
 
 
+def test_custom_sample_positions():
+    """msaaN(x y, ...) places N samples where given (Vulkan's convention, as the table:
+    y down from the upper-left corner); the standard numbers give the standard pattern."""
+    assert R.standard_locations(4) == [(0.375, 0.125), (0.875, 0.375), (0.125, 0.625), (0.625, 0.875)]
+    name = R.custom_samples(R.standard_locations(4))
+    assert R.parse_samples(name) == ("msaa", 4)
+    np.testing.assert_array_equal(R.sample_offsets(name), R.sample_offsets("msaa4"))
+    own = R.sample_offsets("msaa2(0.25 0.125, 0.75 0.5)")
+    np.testing.assert_array_equal(own, [[0.25, 0.875], [0.75, 0.5]])
+    for bad, words in [("msaa2(0.5 0.5)", "lists 1 positions, expected 2"), ("msaa1(0.5 1.0)", "outside"),
+                       ("msaa1(0.5)", "'x y' pairs"), ("msaa3(0 0, 0 0, 0 0)", "1, 2, 4, 8 or 16")]:
+        with pytest.raises(ValueError, match=words):
+            R.parse_samples(bad)
+    with pytest.raises(ValueError, match="1, 2, 4, 8, 16"):
+        R.standard_locations(3)
+
+
 def test_vulkan_standard_locations():
     # Vulkan 1.3 "standard sample locations" (origin upper-left, y down)
     off = R.sample_offsets("msaa4")
