@@ -1092,33 +1092,46 @@ def _ewa_level(tex3: Array, s: Array, t: Array, du0: Array, dv0: Array, du1: Arr
     s0, s1 = np.ceil(u - hs), np.floor(u + hs)
     t0, t1 = np.ceil(v - ht), np.floor(v + ht)
     out = np.empty(s.shape + (nc,))
-    n = s.size
-    budget = 1 << 22
+    ks = np.maximum(s1 - s0 + 1, 0).astype(np.int64)
+    n = ks * np.maximum(t1 - t0 + 1, 0).astype(np.int64)
+    budget = 1 << 21
     start = 0
-    while start < n:
-        size = min(n - start, 4096)
-        while True:
-            sl = slice(start, start + size)
-            ks = int(np.max(s1[sl] - s0[sl])) + 1
-            kt = int(np.max(t1[sl] - t0[sl])) + 1
-            if size == 1 or size * ks * kt <= budget:
-                break
-            size //= 2
-        fi = s0[sl, None] + np.arange(ks)[None, :]  # (m, ks)
-        fj = t0[sl, None] + np.arange(kt)[None, :]  # (m, kt)
-        ss = (fi - u[sl, None])[:, None, :]
-        tt = (fj - v[sl, None])[:, :, None]
-        r2 = A[sl, None, None] * ss * ss + B[sl, None, None] * ss * tt + C[sl, None, None] * tt * tt
-        inside = (r2 < 1.0) & (fi <= s1[sl, None])[:, None, :] & (fj <= t1[sl, None])[:, :, None]
-        wgt = np.where(inside, _ewa_weight(np.where(inside, r2, 0.0), lut), 0.0)
-        ii = _wrap_float(fi, w, ws)[:, None, :]
-        jj = _wrap_float(fj, h, wt)[:, :, None]
-        ii, jj = np.broadcast_arrays(ii, jj)
-        texels = _lookup(tex3, ii, jj, border)  # (m, kt, ks, nc)
-        num = np.einsum("mab,mabc->mc", wgt, texels)
-        out[sl] = num / wgt.sum(axis=(1, 2))[:, None]
-        start += size
+    while start < s.size:  # queries in chunks of about `budget` box texels
+        stop = start + max(1, int(np.searchsorted(np.cumsum(n[start:]), budget, side="right")))
+        sl = slice(start, stop)
+        out[sl] = _ewa_box_sums(tex3, n[sl], ks[sl], u[sl], v[sl], A[sl], B[sl], C[sl], s0[sl],
+                                t0[sl], ws, wt, border, lut)
+        start = stop
     return out
+
+
+def _ewa_box_sums(tex3: Array, n: IArray, ks: IArray, u: Array, v: Array, A: Array, B: Array,
+                  C: Array, s0: Array, t0: Array, ws: str, wt: str, border: Array,
+                  lut: bool) -> Array:
+    """EWA's weighted mean for m queries: every texel of each query's own bounding box
+    (``n`` texels, ``ks`` per row) row by row, t outer and s inner, as pbrt's loop visits
+    them; only texels inside the ellipse are fetched, and both sums accumulate in that
+    visiting order (np.bincount adds its weights in input order), as
+    :func:`sample_ewa_literal` does."""
+    h, w = tex3.shape[:2]
+    m = n.size
+    kt = np.where(ks > 0, n // np.maximum(ks, 1), 0)
+    row_q = np.repeat(np.arange(m), kt)  # one entry per box row
+    row_j = t0[row_q] + (np.arange(row_q.size) - np.repeat(np.cumsum(kt) - kt, kt))
+    row_n = ks[row_q]
+    q = np.repeat(row_q, row_n)
+    fi = s0[q] + (np.arange(q.size) - np.repeat(np.cumsum(row_n) - row_n, row_n))
+    fj = np.repeat(row_j, row_n)
+    ss = fi - u[q]
+    tt = fj - v[q]
+    r2 = A[q] * ss * ss + B[q] * ss * tt + C[q] * tt * tt
+    inside = np.flatnonzero(r2 < 1.0)
+    q, wgt = q[inside], _ewa_weight(r2[inside], lut)
+    texels = _lookup(tex3, _wrap_float(fi[inside], w, ws), _wrap_float(fj[inside], h, wt), border)
+    den = np.bincount(q, weights=wgt, minlength=m)
+    num = np.stack([np.bincount(q, weights=wgt * texels[:, c], minlength=m)
+                    for c in range(tex3.shape[2])], axis=-1)
+    return num / den[:, None]
 
 
 def _ewa_axes(a: Array, b: Array, c: Array, d: Array, max_anisotropy: float):

@@ -726,3 +726,15 @@ def test_bad_input_raises_naming_the_argument():
         T.uv_derivatives_quad(np.zeros((4, 4)))
     with pytest.raises(ValueError, match="i: "):
         T.wrap_index([0.5], 4)
+
+
+def test_ewa_result_of_a_query_does_not_depend_on_its_batch(pyr64):
+    # each query sums its own box in visiting order, so batching (chunks of the texel
+    # budget, neighbours with larger boxes) changes no bit
+    rng = np.random.default_rng(21)
+    n = 300
+    s, t = rng.uniform(0, 1, n), rng.uniform(0, 1, n)
+    d = rng.normal(size=(4, n)) * rng.choice([0.3, 2.0, 9.0, 40.0], size=(4, n))
+    batch = T.sample_ewa(pyr64, s, t, *d)
+    one = np.array([T.sample_ewa(pyr64, s[k], t[k], *d[:, k]) for k in range(n)])
+    np.testing.assert_array_equal(batch, one)
