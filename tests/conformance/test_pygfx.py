@@ -396,7 +396,7 @@ def test_mipmapped_scenes_are_inside_the_lod_band(pgx, avail, name):
 
 def test_unsupported_features_are_refused_and_na(pgx, avail):
     """What WebGPU's sampler has no mode for (clamp_to_border, anisotropic as the oracle
-    defines it, bicubic, EWA), ssaa, shadows and the material maps: render() raises
+    defines it, bicubic, EWA), ssaa, shadows and solid textures: render() raises
     ValueError naming the field; the scenes that need them are n/a by capability."""
     require(*avail)
     base = textured_quad(checker_texture())
@@ -412,15 +412,68 @@ def test_unsupported_features_are_refused_and_na(pgx, avail):
     shadowed = (DirectionalLight([0, -1, -1], [1, 1, 1], shadow=Shadow()),)
     with pytest.raises(ValueError, match="shadow"):
         pgx.render(dataclasses.replace(base, lights=shadowed))
-    for name, missing in (("texture_minification_ewa", ["texture.ewa"]), ("ao_map", ["ao_map"]),
+    lit = textured_quad(checker_texture(), kind="blinn_phong")
+    m = lit.meshes[0]
+    solid = dataclasses.replace(m, material=dataclasses.replace(m.material, solid="marble"))
+    with pytest.raises(ValueError, match="solid"):
+        pgx.render(dataclasses.replace(lit, meshes=(solid,)))
+    for name, missing in (("texture_minification_ewa", ["texture.ewa"]), ("solid_texture_marble", ["solid_texture"]),
                           ("jaggies_ssaa4", ["ssaa"]), ("shadow_acne", ["shadow_map"]),
                           ("texture_minification_anisotropic", ["texture.anisotropic"])):
         assert pgx.missing(load_scene(name).scene.requires) == missing
 
 
-# ---------------------------------------------------------------- 5. the canonical scenes
+# ---------------------------------------------------------------- 5. material and environment maps
+@pytest.mark.parametrize("name,limit", [
+    ("ao_map", 5e-5), ("normal_mapping", 1e-4), ("bump_mapping", 5e-5), ("envmap_latlong", 2e-4),
+    ("envmap_sphere_map", 1e-4)])
+def test_map_scenes(pgx, avail, name, limit):
+    """ao_map (red channel, bilinear, the map's wrap, scales ka Ia), normal_mapping and
+    bump_mapping (per-face T, B on unshared vertices, TBN by Gram-Schmidt, bilinear samples
+    one texel forward), envmap_latlong and envmap_sphere_map (reflect(-v, n); the sphere
+    map in eye space; level 0 with the map's filter). Measured max abs: ao 9.1e-6, normal
+    1.2e-5, bump 6.0e-6, latlong 3.8e-5, sphere 2.0e-5; 0 px of coverage."""
+    require(*avail)
+    f, o = both(pgx, load_scene(name).scene)
+    report(name, f, o)
+    assert mask_diff(f, o) == 0
+    assert color_err(f, o).max() < limit
+
+
+def test_cube_envmap_differs_only_on_ties(pgx, avail):
+    """envmap.cube (faces stacked in one 2-D texture, bilinear by textureLoad clamped inside
+    each face, GL Table 8.19 with near-ties to z, then y, then x). Every pixel off by more
+    than 1e-3 is a tie of the oracle's own r (its two largest |components| within 1e-12
+    relative in float64, recomputed from the oracle's AOVs, not from either image), where
+    the face is decided by rounding. Measured: 68 tie px, lavapipe takes the other face on
+    15 of them (up to 0.60, the same 15 as the pyrender adapter), p99.9 elsewhere 1.7e-5."""
+    require(*avail)
+    from oracle import envmap
+    from oracle.vector import normalize
+
+    sc = load_scene("envmap_cube_reflection").scene
+    f, o = pgx.render(sc), oracle_render(sc)
+    mesh = sc.meshes[0]
+    world = (np.c_[mesh.positions, np.ones(len(mesh.positions))] @ mesh.model.T)[:, :3]
+    cov = o.aovs["face_id"] >= 0
+    fid, bary = o.aovs["face_id"][cov], o.aovs["bary"][cov]
+    pos = np.einsum("ni,nik->nk", bary, world[mesh.indices[fid]])
+    r = envmap.reflect(-normalize(sc.camera.eye - pos), o.aovs["normal"][cov])
+    a = np.sort(np.abs(r), axis=-1)
+    tie = np.zeros(cov.shape, dtype=bool)
+    tie[cov] = (a[:, 2] - a[:, 1]) <= 1e-12 * a[:, 2]
+    e = color_err(f, o)
+    print(f"\ncube: {tie.sum()} tie px, {np.count_nonzero(e > 1e-3)} px > 1e-3 "
+          f"({np.count_nonzero((e > 1e-3) & tie)} of them ties), p99.9 off ties {np.quantile(e[~tie], 0.999):.3g}")
+    assert mask_diff(f, o) == 0
+    assert 0 < tie.sum() <= 100
+    assert not np.any((e > 1e-3) & ~tie)
+    assert np.quantile(e[~tie], 0.999) < 2e-4
+
+
+# ---------------------------------------------------------------- 6. the canonical scenes
 def test_library_scenes_drawn(pgx, avail):
-    """The adapter draws (is not n/a on) at least half of the canonical scenes: 50 of 70."""
+    """The adapter draws (is not n/a on) at least half of the canonical scenes: 56 of 70."""
     from conformance.scene import scene_names
 
     drawn = [n for n in scene_names() if not pgx.missing(load_scene(n).scene.requires)]
@@ -449,7 +502,7 @@ def test_far_from_origin_is_float32_precision(pgx, avail):
     assert mask_diff(g, q) == 0 and depth_rel_err(g, q) < 1e-5
 
 
-# ---------------------------------------------------------------- 6. availability, contract
+# ---------------------------------------------------------------- 7. availability, contract
 def test_availability_info_and_builtin(pgx, avail):
     """availability() creates pygfx's shared device on the Vulkan adapter (here llvmpipe
     (LLVM 15.0.6, 256 bits), Mesa 22.3.6); info() names versions and targets; the
@@ -531,7 +584,8 @@ def test_capabilities_are_the_tested_ones():
         "coverage", "depth", "perspective", "orthographic", "vertex_color", "unlit",
         "blinn_phong", "phong_shading", "gouraud_shading", "flat_shading", "msaa",
         "near_clip", "multiple_lights", "top_left_rule", "light.spot", "light.directional",
-        "texture.nearest", "texture.bilinear", "texture.mipmap"})
+        "texture.nearest", "texture.bilinear", "texture.mipmap",
+        "ao_map", "normal_map", "bump", "envmap.latlong", "envmap.sphere", "envmap.cube"})
 
 
 def test_frame_contract(pgx, avail):

@@ -30,14 +30,20 @@ struct Object {
     ka: vec4f,
     kd: vec4f,
     ks: vec4f,
+    reflectivity: vec4f,
+    bump_texel: vec4f,  // (1 / W, 1 / H) of the height image
     shininess: f32,
     mode: u32,
     specular_gate: u32,
     textured: u32,
     lod_bias: f32,
-    pad0: f32,
-    pad1: f32,
-    pad2: f32,
+    ao: u32,  // 1: Material.ao (red channel) scales ka Ia
+    detail: u32,  // 0 none, 1 normal map, 2 bump map (height in red)
+    bump_scale: f32,
+    env_kind: u32,  // Material.environment: 0 none, 1 cube, 2 latlong, 3 sphere
+    env_linear: u32,  // cube: 1 bilinear, 0 nearest
+    pad0: u32,
+    pad1: u32,
 };
 
 struct Light {
@@ -58,6 +64,19 @@ struct Light {
 // texture when the mesh has none (sampled anyway: textureSampleBias needs uniform flow).
 @group(1) @binding(1) var tex: texture_2d<f32>;
 @group(1) @binding(2) var samp: sampler;
+// Maps that are not filtered as Material.texture (oracle.texture.sample_bilinear, or the
+// environment map's filter): level 0 only, rgba32float, rows bottom first, each with its
+// own sampler (the map's wrap mode; latlong u repeat, v clamp-to-edge; sphere clamp).
+// The cube map's six N x N faces are stacked in GL order in one 2-D texture (face f's row
+// j, as stored, at texel row f N + j), filtered here with textureLoad, clamped to the
+// edge inside each face: oracle.envmap.cube_lookup exactly (no seamless filtering).
+@group(1) @binding(3) var ao_tex: texture_2d<f32>;
+@group(1) @binding(4) var ao_samp: sampler;
+@group(1) @binding(5) var detail_tex: texture_2d<f32>;
+@group(1) @binding(6) var detail_samp: sampler;
+@group(1) @binding(7) var env_tex: texture_2d<f32>;
+@group(1) @binding(8) var env_samp: sampler;
+@group(1) @binding(9) var cube_tex: texture_2d<f32>;
 
 const MODE_UNLIT: u32 = 0u;
 const MODE_VERTEX_COLOR: u32 = 1u;
@@ -73,6 +92,10 @@ struct VertexIn {
     // flat shading: the face centroid in model space (homogeneous), on each of the face's
     // three unshared vertices
     @location(4) centroid: vec4f,
+    // normal and bump maps: the face's world tangent T = dp/du and bitangent B = dp/dv
+    // (oracle.surface.triangle_tangents), on the face's unshared vertices
+    @location(5) tangent: vec3f,
+    @location(6) bitangent: vec3f,
 };
 
 struct VertexOut {
@@ -84,6 +107,8 @@ struct VertexOut {
     @location(4) @interpolate(flat) flat_color: vec3f,
     @location(5) @interpolate(flat) flat_irradiance: vec3f,
     @location(6) uv: vec2f,
+    @location(7) tangent: vec3f,
+    @location(8) bitangent: vec3f,
 };
 
 struct FragmentOut {
@@ -115,12 +140,12 @@ fn incident(i: u32, x: vec3f) -> Incident {
 }
 
 // Seed "Blinn-Phong Reflection Model", summed over the lights:
-// L = ka Ia + sum (kd E max(0, n.l) + ks E max(0, n.h)^p), h = normalize(v + l),
+// L = occlusion ka Ia + sum (kd E max(0, n.l) + ks E max(0, n.h)^p), h = normalize(v + l),
 // v = normalize(eye - x); no n.l gate on the specular term unless specular_gate is set
 // (OpenGL fixed-function lighting's gate); 0^0 = 1 as NumPy's (WGSL's pow(0, 0) is
 // undefined).
-fn blinn_phong(x: vec3f, n: vec3f, kd: vec3f) -> vec3f {
-    var radiance = obj.ka.rgb * g.ambient.rgb;
+fn blinn_phong(x: vec3f, n: vec3f, kd: vec3f, occlusion: f32) -> vec3f {
+    var radiance = occlusion * (obj.ka.rgb * g.ambient.rgb);
     let v = normalize(g.cam_pos.xyz - x);
     for (var i = 0u; i < g.n_lights; i++) {
         let inc = incident(i, x);
@@ -152,6 +177,112 @@ fn diffuse_irradiance(x: vec3f, n: vec3f) -> vec3f {
     return irradiance;
 }
 
+// oracle.surface.tangent_frame: T Gram-Schmidt against N, B = w (N x T) with the sign w
+// of (N x T) . b.
+fn tangent_frame(n: vec3f, t: vec3f, b: vec3f) -> mat3x3f {
+    let tt = normalize(t - dot(n, t) * n);
+    var bb = cross(n, tt);
+    if dot(bb, b) < 0.0 {
+        bb = -bb;
+    }
+    return mat3x3f(tt, bb, n);
+}
+
+// oracle.pipeline.detail_normal: a normal map (rgb -> 2 rgb - 1, normalized) or a bump
+// map (dp/du = c (h(u + 1/W) - h(u)), one texel forward, bilinear samples).
+fn detail_normal(n: vec3f, uv: vec2f, t: vec3f, b: vec3f) -> vec3f {
+    let tbn = tangent_frame(n, t, b);
+    var local: vec3f;
+    if obj.detail == 1u {
+        local = normalize(2.0 * textureSampleLevel(detail_tex, detail_samp, uv, 0.0).rgb - 1.0);
+    } else {
+        let h0 = textureSampleLevel(detail_tex, detail_samp, uv, 0.0).r;
+        let hu = textureSampleLevel(detail_tex, detail_samp, uv + vec2f(obj.bump_texel.x, 0.0), 0.0).r;
+        let hv = textureSampleLevel(detail_tex, detail_samp, uv + vec2f(0.0, obj.bump_texel.y), 0.0).r;
+        local = vec3f(-obj.bump_scale * (hu - h0), -obj.bump_scale * (hv - h0), 1.0);
+    }
+    return normalize(tbn * local);
+}
+
+// oracle.envmap.cube_face_index: GL 4.6 Table 8.19, ties to z, then y, then x. r is float32
+// here and float64 in the oracle; components within CUBE_TIE (relative) count as tied and
+// take the oracle's tie order (as the pyrender adapter's mesh.frag does).
+const CUBE_TIE: f32 = 4e-6;
+
+fn at_least(p: f32, q: f32) -> bool {
+    return p >= q * (1.0 - CUBE_TIE);
+}
+
+fn cube_coords(r: vec3f) -> vec3f {
+    let a = abs(r);
+    var sc: f32;
+    var tc: f32;
+    var ma: f32;
+    var face: f32;
+    if at_least(a.z, a.y) && at_least(a.z, a.x) {
+        ma = r.z;
+        face = select(4.0, 5.0, ma < 0.0);
+        sc = select(r.x, -r.x, ma < 0.0);
+        tc = -r.y;
+    } else if at_least(a.y, a.x) {
+        ma = r.y;
+        face = select(2.0, 3.0, ma < 0.0);
+        sc = r.x;
+        tc = select(r.z, -r.z, ma < 0.0);
+    } else {
+        ma = r.x;
+        face = select(0.0, 1.0, ma < 0.0);
+        sc = select(-r.z, r.z, ma < 0.0);
+        tc = -r.y;
+    }
+    let am = abs(ma);
+    return vec3f(clamp(0.5 * (sc / am + 1.0), 0.0, 1.0), clamp(0.5 * (tc / am + 1.0), 0.0, 1.0), face);
+}
+
+fn cube_texel(i: vec2i, row0: i32) -> vec3f {
+    return textureLoad(cube_tex, vec2i(i.x, row0 + i.y), 0).rgb;
+}
+
+// oracle.envmap's fetch on one face, clamp-to-edge (GL 4.6 8.14.2).
+fn cube_fetch(stf: vec3f) -> vec3f {
+    let n = i32(textureDimensions(cube_tex).x);
+    let row0 = i32(stf.z) * n;
+    let uv = stf.xy * f32(n);
+    if obj.env_linear == 0u {
+        return cube_texel(clamp(vec2i(floor(uv)), vec2i(0), vec2i(n - 1)), row0);
+    }
+    let f0 = floor(uv - 0.5);
+    let ab = uv - 0.5 - f0;
+    let i0 = clamp(vec2i(f0), vec2i(0), vec2i(n - 1));
+    let i1 = clamp(vec2i(f0) + 1, vec2i(0), vec2i(n - 1));
+    return (1.0 - ab.x) * (1.0 - ab.y) * cube_texel(i0, row0) + ab.x * (1.0 - ab.y) * cube_texel(vec2i(i1.x, i0.y), row0)
+         + (1.0 - ab.x) * ab.y * cube_texel(vec2i(i0.x, i1.y), row0) + ab.x * ab.y * cube_texel(i1, row0);
+}
+
+const PI: f32 = 3.14159265358979323846;
+
+// oracle.pipeline.reflection: reflectivity * env(reflect(-v, n)).
+fn reflection(x: vec3f, n: vec3f) -> vec3f {
+    let v = normalize(g.cam_pos.xyz - x);
+    let r = reflect(-v, n);
+    var e: vec3f;
+    if obj.env_kind == 1u {
+        e = cube_fetch(cube_coords(r));
+    } else if obj.env_kind == 2u {
+        // oracle.envmap.latlong_uv: phi = atan2(x, -z), theta = atan2(|xz|, y)
+        let phi = atan2(r.x, 0.0 - r.z);
+        let theta = atan2(length(r.xz), r.y);
+        e = textureSampleLevel(env_tex, env_samp, vec2f(0.5 + phi / (2.0 * PI), 1.0 - theta / PI), 0.0).rgb;
+    } else {
+        // oracle.envmap.sphere_map_uv on the eye-space r (GL 2.1 2.11.4)
+        let view3 = mat3x3f(g.view[0].xyz, g.view[1].xyz, g.view[2].xyz);
+        let re = normalize(view3 * r);
+        let m = 2.0 * sqrt(re.x * re.x + re.y * re.y + (re.z + 1.0) * (re.z + 1.0));
+        e = textureSampleLevel(env_tex, env_samp, vec2f(re.x / m + 0.5, re.y / m + 0.5), 0.0).rgb;
+    }
+    return obj.reflectivity.rgb * e;
+}
+
 @vertex
 fn vs_main(in: VertexIn) -> VertexOut {
     var out: VertexOut;
@@ -163,21 +294,23 @@ fn vs_main(in: VertexIn) -> VertexOut {
     let n = normalize((obj.normal_matrix * vec4f(in.normal, 0.0)).xyz);
     out.normal = n;
     out.uv = in.uv;
+    out.tangent = in.tangent;
+    out.bitangent = in.bitangent;
     out.color = vec3f(0.0);
     out.flat_color = vec3f(0.0);
     out.flat_irradiance = vec3f(0.0);
     if obj.mode == MODE_VERTEX_COLOR {
         out.color = in.color;
     } else if obj.mode == MODE_GOURAUD {
-        out.color = blinn_phong(out.world, n, obj.kd.rgb);
+        out.color = blinn_phong(out.world, n, obj.kd.rgb, 1.0);
     } else if obj.mode == MODE_FLAT {
         let c = obj.model * in.centroid;
         let x = c.xyz / c.w;
         if obj.textured != 0u {
-            out.flat_color = blinn_phong(x, n, vec3f(0.0));
+            out.flat_color = blinn_phong(x, n, vec3f(0.0), 1.0);
             out.flat_irradiance = diffuse_irradiance(x, n);
         } else {
-            out.flat_color = blinn_phong(x, n, obj.kd.rgb);
+            out.flat_color = blinn_phong(x, n, obj.kd.rgb, 1.0);
         }
     }
     return out;
@@ -194,6 +327,9 @@ fn fs_main(in: VertexOut) -> FragmentOut {
     var c: vec3f;
     if obj.mode == MODE_UNLIT {
         c = obj.color.rgb * texel;
+        if obj.env_kind != 0u {
+            c += reflection(in.world, normalize(in.normal));
+        }
     } else if obj.mode == MODE_VERTEX_COLOR || obj.mode == MODE_GOURAUD {
         c = in.color;
     } else if obj.mode == MODE_FLAT {
@@ -203,7 +339,18 @@ fn fs_main(in: VertexOut) -> FragmentOut {
             c = in.flat_color;
         }
     } else {
-        c = blinn_phong(in.world, normalize(in.normal), obj.kd.rgb * texel);
+        var n = normalize(in.normal);
+        if obj.detail != 0u {
+            n = detail_normal(n, in.uv, in.tangent, in.bitangent);
+        }
+        var occlusion = 1.0;
+        if obj.ao != 0u {
+            occlusion = textureSampleLevel(ao_tex, ao_samp, in.uv, 0.0).r;
+        }
+        c = blinn_phong(in.world, n, obj.kd.rgb * texel, occlusion);
+        if obj.env_kind != 0u {
+            c += reflection(in.world, n);
+        }
     }
     var out: FragmentOut;
     out.color = vec4f(c, 1.0);
