@@ -231,7 +231,12 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from conformance.scene.budgets import MEMORY_ENV_PROBLEM
+
     args = parser().parse_args(argv)
+    if MEMORY_ENV_PROBLEM:
+        print(f"conformance: error: {MEMORY_ENV_PROBLEM}", file=sys.stderr)
+        return EXIT_USAGE
     try:
         return args.func(args)
     except UsageError as e:

@@ -8,12 +8,12 @@ keeps one GL context per process, which pyrender needs.
 from __future__ import annotations
 
 import multiprocessing as mp
-import os
 import time
 import traceback
 from typing import Any
 
 from conformance.judging import conventions
+from conformance.scene.budgets import WORKER_MEMORY_BYTES
 from oracle.scene import Scene
 
 DEFAULT_TIMEOUT_S = 120.0
@@ -22,7 +22,8 @@ STARTUP_TIMEOUT_S = 180.0
 
 #: Address-space cap of a worker process (bytes): a renderer that leaks until it is stopped
 #: gets MemoryError or is killed, and its pair an ``error``, instead of taking the machine.
-MEMORY_LIMIT = int(float(os.environ.get("GFX_ORACLE_WORKER_MEMORY_GB", "8")) * 2**30)
+#: One number for the whole suite: scene budgets are derived from it (conformance/scene/budgets.py).
+MEMORY_LIMIT = WORKER_MEMORY_BYTES
 
 
 def _limit_memory() -> None:

@@ -11,8 +11,28 @@ from __future__ import annotations
 
 import os
 
+#: Accepted values of ``GFX_ORACLE_WORKER_MEMORY_GB`` (GiB).
+MEMORY_GB_RANGE = (0.25, 4096.0)
+
+
+def _memory_gb(text: str | None) -> tuple[float, str]:
+    """(GiB, problem): the worker memory from the environment variable's text; the default
+    8 and a message when the text is not a number in :data:`MEMORY_GB_RANGE`."""
+    if text is None or not text.strip():
+        return 8.0, ""
+    try:
+        gb = float(text)
+    except ValueError:
+        gb = float("nan")
+    lo, hi = MEMORY_GB_RANGE
+    if not lo <= gb <= hi:
+        return 8.0, f"GFX_ORACLE_WORKER_MEMORY_GB must be a number of GiB in [{lo:g}, {hi:g}], got {text!r}"
+    return gb, ""
+
+
+_GB, MEMORY_ENV_PROBLEM = _memory_gb(os.environ.get("GFX_ORACLE_WORKER_MEMORY_GB"))
 #: Memory of one render worker (bytes); the runner caps a worker's address space at this.
-WORKER_MEMORY_BYTES = int(float(os.environ.get("GFX_ORACLE_WORKER_MEMORY_GB", "8")) * 2**30)
+WORKER_MEMORY_BYTES = int(_GB * 2**30)
 
 #: Peak bytes the oracle allocates per sample (color, depth, z-buffer and primitive id per
 #: sample, per-sample AOVs and shading temporaries). Measured with tracemalloc at ssaa4:

@@ -528,3 +528,18 @@ def test_cli_turns_resource_errors_into_exit_2(exc, expect, monkeypatch, capsys)
     monkeypatch.setattr(c, "cmd_report", raise_it)
     rc, _out, err = run_cli(["report", "somewhere"], capsys)
     assert rc == 2 and expect in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("value", ["abc", "-1", "inf", "nan", "0", "1e9"])
+def test_bad_worker_memory_variable_is_exit_2(value):
+    # read once at import by the budgets and the runner: a bad value must not be a traceback
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    env = dict(os.environ, GFX_ORACLE_WORKER_MEMORY_GB=value, PYTHONPATH=str(root))
+    p = subprocess.run([sys.executable, "-m", "conformance.cli", "golden", "verify", "--scene", "triangle_coverage"],
+                       capture_output=True, text=True, env=env, timeout=120, cwd=root)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    assert f"GFX_ORACLE_WORKER_MEMORY_GB must be a number of GiB in [0.25, 4096], got '{value}'" in p.stderr
