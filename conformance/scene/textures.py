@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from conformance.scene import cache
+
 PROCEDURAL = ("checker", "zone_plate", "stripes", "uv_gradient", "height_bumps", "normal_bumps", "ao_bumps")
 ENVIRONMENTS = ("cube_faces", "sky_latlong", "sphere_map")
 MAX_TEXTURE_SIDE = 8192
@@ -51,6 +53,12 @@ def uv_gradient(width: int, height: int) -> NDArray[np.float64]:
 
 
 def procedural(kind: str, width: int, height: int, checks: int, c0, c1, relief: float = 1.0) -> NDArray[np.float64]:
+    """The procedural texture ``kind``, computed once per content (conformance/scene/cache.py)."""
+    return cache.cached(kind, (width, height, checks, c0, c1, relief),
+                        lambda: _procedural(kind, width, height, checks, c0, c1, relief))
+
+
+def _procedural(kind: str, width: int, height: int, checks: int, c0, c1, relief: float) -> NDArray[np.float64]:
     if kind == "checker":
         return checker(width, height, checks, c0, c1)
     if kind == "zone_plate":
@@ -227,7 +235,13 @@ def sphere_map(size: int) -> NDArray[np.float64]:
 
 
 def environment(kind: str, size: int) -> tuple[str, NDArray[np.float64]]:
-    """(environment-map kind, image) of a procedural environment."""
+    """(environment-map kind, image) of a procedural environment, computed once per
+    content (conformance/scene/cache.py)."""
+    mapped = {"cube_faces": "cube", "sky_latlong": "latlong"}.get(kind, "sphere")
+    return mapped, cache.cached(kind, (size,), lambda: _environment(kind, size)[1])
+
+
+def _environment(kind: str, size: int) -> tuple[str, NDArray[np.float64]]:
     if kind == "cube_faces":
         return "cube", cube_faces(size)
     if kind == "sky_latlong":
