@@ -394,13 +394,33 @@ def test_mipmapped_scenes_are_inside_the_lod_band(pgx, avail, name):
     assert metrics["texture_band_outside_px"] == 0
 
 
+def test_anisotropic_filtering_is_applied(pgx, avail):
+    """texture_minification_anisotropic: maxAnisotropy 16 over trilinear is sharper than any
+    isotropic LOD allows on 4,725 of 10,216 px (measured; 0 with max_anisotropy 1, so the
+    sampler setting is what does it), and every pixel is inside the footprint-hull band
+    (lavapipe's filter is not the oracle's EXT probes, which the extension allows)."""
+    require(*avail)
+    sc = load_scene("texture_minification_anisotropic").scene
+    m, why = tb.band_metrics(sc, pgx.render(sc))
+    mesh = sc.meshes[0]
+    iso_tex = dataclasses.replace(mesh.material.texture, max_anisotropy=1.0)
+    iso = dataclasses.replace(sc, meshes=(dataclasses.replace(
+        mesh, material=dataclasses.replace(mesh.material, texture=iso_tex)),))
+    m1, _ = tb.band_metrics(iso, pgx.render(iso))
+    print(f"\nanisotropic: {m}\nmax_anisotropy 1: {m1}")
+    assert why == ""
+    assert m["texture_band_outside_px"] == 0 and m["texture_aniso_outside_iso_px"] > 1000
+    assert m1["texture_band_outside_px"] == 0 and m1["texture_aniso_outside_iso_px"] == 0
+
+
 def test_unsupported_features_are_refused_and_na(pgx, avail):
-    """What WebGPU's sampler has no mode for (clamp_to_border, anisotropic as the oracle
-    defines it, bicubic, EWA), ssaa, shadows and solid textures: render() raises
+    """What WebGPU's sampler has no mode for (clamp_to_border, bicubic, EWA, anisotropic
+    with a nearest mag filter or a fractional maximum), ssaa, shadows and solid textures: render() raises
     ValueError naming the field; the scenes that need them are n/a by capability."""
     require(*avail)
     base = textured_quad(checker_texture())
-    for kw, word in ((dict(wrap="clamp_to_border"), "wrap"), (dict(min_filter="anisotropic"), "min_filter"),
+    for kw, word in ((dict(wrap="clamp_to_border"), "wrap"), (dict(min_filter="anisotropic", mag_filter="nearest"), "anisotropic"),
+                     (dict(min_filter="anisotropic", max_anisotropy=2.5), "anisotropic"),
                      (dict(min_filter="ewa"), "min_filter"), (dict(mag_filter="bicubic"), "mag_filter")):
         m = base.meshes[0]
         mesh = dataclasses.replace(m, material=dataclasses.replace(m.material, texture=checker_texture(**kw)))
@@ -419,7 +439,7 @@ def test_unsupported_features_are_refused_and_na(pgx, avail):
         pgx.render(dataclasses.replace(lit, meshes=(solid,)))
     for name, missing in (("texture_minification_ewa", ["texture.ewa"]), ("solid_texture_marble", ["solid_texture"]),
                           ("jaggies_ssaa4", ["ssaa"]), ("shadow_acne", ["shadow_map"]),
-                          ("texture_minification_anisotropic", ["texture.anisotropic"])):
+                          ("shadow_spot_exact", ["shadow.ray"])):
         assert pgx.missing(load_scene(name).scene.requires) == missing
 
 
@@ -473,7 +493,7 @@ def test_cube_envmap_differs_only_on_ties(pgx, avail):
 
 # ---------------------------------------------------------------- 6. the canonical scenes
 def test_library_scenes_drawn(pgx, avail):
-    """The adapter draws (is not n/a on) at least half of the canonical scenes: 56 of 70."""
+    """The adapter draws (is not n/a on) at least half of the canonical scenes: 57 of 70."""
     from conformance.scene import scene_names
 
     drawn = [n for n in scene_names() if not pgx.missing(load_scene(n).scene.requires)]
@@ -584,7 +604,7 @@ def test_capabilities_are_the_tested_ones():
         "coverage", "depth", "perspective", "orthographic", "vertex_color", "unlit",
         "blinn_phong", "phong_shading", "gouraud_shading", "flat_shading", "msaa",
         "near_clip", "multiple_lights", "top_left_rule", "light.spot", "light.directional",
-        "texture.nearest", "texture.bilinear", "texture.mipmap",
+        "texture.nearest", "texture.bilinear", "texture.mipmap", "texture.anisotropic",
         "ao_map", "normal_map", "bump", "envmap.latlong", "envmap.sphere", "envmap.cube"})
 
 

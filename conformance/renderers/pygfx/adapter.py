@@ -99,14 +99,14 @@ class PygfxRenderer(Renderer):
 
     name: ClassVar[str] = "pygfx"
     # Each capability is exercised by tests/conformance/test_pygfx.py against the oracle.
-    # texture.*: WebGPU's own filters on rgba32float with the oracle's mip levels; no
-    # anisotropic, bicubic or EWA (no WebGPU sampler filters for the last two).
+    # texture.*: WebGPU's own filters on rgba32float with the oracle's mip levels,
+    # anisotropic as maxAnisotropy over trilinear; no bicubic or EWA (no such filters).
     # ao_map, normal_map, bump, envmap.*: mesh.wgsl mirrors oracle.pipeline's maps.
     capabilities: ClassVar[frozenset[str]] = frozenset({
         "coverage", "depth", "perspective", "orthographic", "vertex_color", "unlit",
         "blinn_phong", "phong_shading", "gouraud_shading", "flat_shading", "msaa",
         "near_clip", "multiple_lights", "top_left_rule", "light.spot", "light.directional",
-        "texture.nearest", "texture.bilinear", "texture.mipmap",
+        "texture.nearest", "texture.bilinear", "texture.mipmap", "texture.anisotropic",
         "ao_map", "normal_map", "bump", "envmap.latlong", "envmap.sphere", "envmap.cube",
     })
     #: What this renderer's raster and output are (docs/RENDERERS.md, pygfx): WebGPU's
@@ -160,7 +160,7 @@ class PygfxRenderer(Renderer):
             "msaa": "point: 1 sample; msaa4: 4 samples (Vulkan standard positions), one fragment "
                     "shader run per pixel at its center, resolved by shaders/resolve.wgsl",
             "textures": "rgba32float, the oracle's mip pyramid, WebGPU sampler filters and wraps, "
-                        "lod_bias by textureSampleBias",
+                        "anisotropic as maxAnisotropy <= 16, lod_bias by textureSampleBias",
         }
 
     # -- pipelines -------------------------------------------------------------------

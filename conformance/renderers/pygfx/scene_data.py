@@ -32,6 +32,7 @@ MIN_FILTERS = {
     "nearest": ("nearest", None), "linear": ("linear", None),
     "nearest_mipmap_nearest": ("nearest", "nearest"), "linear_mipmap_nearest": ("linear", "nearest"),
     "nearest_mipmap_linear": ("nearest", "linear"), "linear_mipmap_linear": ("linear", "linear"),
+    "anisotropic": ("linear", "linear"),
 }
 MAG_FILTERS = ("nearest", "linear")
 WRAPS = {"repeat": "repeat", "mirrored_repeat": "mirror-repeat", "clamp_to_edge": "clamp-to-edge"}
@@ -212,6 +213,10 @@ def check_scene(scene: Scene, max_side: int) -> int:
         if t.mag_filter not in MAG_FILTERS:
             raise ValueError(f"{where}: mag_filter {t.mag_filter!r} is not a WebGPU sampler filter (the pygfx "
                              f"adapter supports {', '.join(MAG_FILTERS)})")
+        aniso = t.min_filter == "anisotropic"
+        if aniso and (t.mag_filter != "linear" or t.max_anisotropy != int(t.max_anisotropy)):
+            raise ValueError(f"{where}: anisotropic filtering in WebGPU needs mag_filter 'linear' and an integer "
+                             f"max_anisotropy, got {t.mag_filter!r} and {t.max_anisotropy:g}")
         if not -16.0 <= t.lod_bias < 16.0:
             raise ValueError(f"{where}: lod_bias {t.lod_bias:g} is outside textureSampleBias's [-16, 16)")
         _check_map(where, t, max_side)

@@ -3,7 +3,8 @@
 ``Material.texture``: rgba32float (``float32-filterable``), the oracle's own mip levels
 (``oracle.texture.mip_pyramid``, not a generated chain), rows uploaded bottom first (the
 oracle's image row 0 is the top and uv (0, 0) the bottom-left; WebGPU's texture
-coordinate (0, 0) is the first row in memory), the texture's filters and wrap mode.
+coordinate (0, 0) is the first row in memory), the texture's filters and wrap mode;
+``anisotropic`` is trilinear with the sampler's ``maxAnisotropy`` (min(max_anisotropy, 16)).
 The AO, normal, bump and 2-D environment maps: level 0 only, rows bottom first, filtered
 bilinearly (the environment map: with its own filter), as ``oracle.texture.
 sample_bilinear`` and ``oracle.envmap`` sample. A cube map: its six faces stacked as
@@ -42,8 +43,10 @@ def material_texture(device, wgpu, tex) -> tuple[Any, Any]:
     levels = mip_pyramid(tex.image) if tex.mipmapped else [tex.image]
     min_f, mip_f = MIN_FILTERS[tex.min_filter]
     wrap = WRAPS[tex.wrap]
+    # anisotropic: trilinear plus maxAnisotropy, clamped to 16 (wgpu's limit)
+    aniso = int(min(16.0, tex.max_anisotropy)) if tex.min_filter == "anisotropic" else 1
     sampler = device.create_sampler(address_mode_u=wrap, address_mode_v=wrap, mag_filter=tex.mag_filter,
-                                    min_filter=min_f, mipmap_filter=mip_f or "nearest")
+                                    min_filter=min_f, mipmap_filter=mip_f or "nearest", max_anisotropy=aniso)
     return upload(device, wgpu, [lv[::-1] for lv in levels]), sampler
 
 
