@@ -7,8 +7,9 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 # Mesa's software EGL for pyrender; libLLVM 19 for Mitsuba's llvm variant; Mesa's
 # lavapipe Vulkan driver and the Vulkan loader for pygfx (wgpu); chromium for the
-# report's browser tests.
-DEB_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 libllvm19 mesa-vulkan-drivers libvulkan1 chromium
+# report's browser tests; bubblewrap sandboxes candidate renderers.
+DEB_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 libllvm19 mesa-vulkan-drivers libvulkan1 chromium \
+  bubblewrap
 OUT ?= reports/latest
 JOBS ?= 1
 

@@ -29,11 +29,17 @@ Protocol, version 1 (documented for users in README.md, "The command protocol"):
   files are loaded with ``allow_pickle=False``.
 * A nonzero exit, a missing or unreadable file, a wrong shape or a non-float dtype raise
   :class:`CandidateError` (the runner's verdict ``error``) with the reason and the last
-  lines of the program's stderr. The runner's per-render timeout kills the worker; a
-  reaper process then kills the candidate's whole process group, so no orphan survives.
-  Inside the worker, the render itself also has a timeout (``GFX_ORACLE_CMD_TIMEOUT``
-  seconds, default :data:`DEFAULT_TIMEOUT_S`), after which the process group is killed.
-  ``GFX_ORACLE_KEEP_TMP=1`` keeps the temporary directories for debugging.
+  lines of the program's stderr. In a run the worker (and so the program) is sandboxed
+  (:mod:`conformance.runner.sandbox`): its own PID namespace, so when the runner's
+  per-render timeout kills the worker, every process the program started dies, and after
+  each render the worker kills whatever the program left running. Unsandboxed, a reaper
+  process kills the candidate's whole process group when the worker dies. Inside the
+  worker, the render itself also has a timeout (``GFX_ORACLE_CMD_TIMEOUT`` seconds, passed
+  to a sandboxed worker by the runner, default :data:`DEFAULT_TIMEOUT_S`), after which the
+  process group is killed. ``GFX_ORACLE_KEEP_TMP=1`` keeps the temporary directories for
+  debugging (in a run: the worker's own temporary folder, named in the message).
+* Handshake and render read the program's output from files, never from a pipe, so a
+  process it left running with stdout open cannot stall them.
 
 ``scene.json`` (all numbers in JSON; matrices are lists of 4 rows, i.e. row-major, acting
 on column vectors ``p' = M @ p``, exactly as the oracle computes them)::
@@ -110,6 +116,11 @@ DEFAULT_TIMEOUT_S = 130.0
 TIMEOUT_ENV = "GFX_ORACLE_CMD_TIMEOUT"
 KEEP_ENV = "GFX_ORACLE_KEEP_TMP"
 STDERR_TAIL_LINES = 20
+#: Set by a sandboxed worker (its environment has no ``GFX_ORACLE_*``): ``timeout`` (the
+#: render timeout, None: from the environment), ``keep`` (keep temp folders), ``sweep``
+#: (after each program run, kill every other process of the worker's PID namespace),
+#: ``reaper`` (start the reaper process; not needed in a PID namespace).
+SETTINGS: dict[str, Any] = {"timeout": None, "keep": None, "sweep": False, "reaper": True}
 
 
 class CandidateError(RuntimeError):
@@ -298,6 +309,54 @@ def _kill_group(pgid: int) -> None:
         pass
 
 
+def _run_to_files(argv: list[str], timeout: float) -> tuple[int | None, bytes]:
+    """Run ``argv`` with stdout to a temporary file: ``(exit status or None on timeout, stdout)``.
+
+    Waiting for the process, not for EOF on a pipe, means a grandchild that keeps stdout
+    open (or any descendant still running) cannot stall the caller; the program's process
+    group is killed afterwards either way (and, sandboxed, every other process it left).
+    """
+    with tempfile.TemporaryFile() as so:
+        p = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=so, stderr=subprocess.DEVNULL,
+                             start_new_session=True)
+        try:
+            code: int | None = p.wait(timeout)
+        except subprocess.TimeoutExpired:
+            code = None
+        finally:
+            _kill_group(p.pid)
+            p.wait()
+            if SETTINGS["sweep"]:
+                sweep_namespace()
+        so.seek(0)
+        return code, so.read(1 << 20)
+
+
+def sweep_namespace() -> int:
+    """Kill every process of this PID namespace but PID 1 (bubblewrap's init) and this one.
+
+    Only for a worker in its own PID namespace (``SETTINGS["sweep"]``): whatever a program
+    started, ``setsid`` or not, does not outlive its render. Returns how many were killed.
+    """
+    me, n = os.getpid(), 0
+    if me != 2 or os.getppid() != 1:  # not bubblewrap's layout: never sweep a shared namespace
+        return 0
+    for d in os.listdir("/proc"):
+        if d.isdigit() and int(d) not in (1, me):
+            try:
+                os.kill(int(d), signal.SIGKILL)
+                n += 1
+            except (ProcessLookupError, PermissionError):
+                pass
+    for _ in range(n):  # reap the ones that were our children
+        try:
+            if os.waitpid(-1, os.WNOHANG) == (0, 0):
+                break
+        except ChildProcessError:
+            break
+    return n
+
+
 # --------------------------------------------------------------------------- reaper
 _REAPER_CODE = """\
 import os, signal, sys
@@ -360,7 +419,7 @@ class CommandRenderer(Renderer):
     def __init__(self, command: str, timeout: float | None = None, handshake: bool = True) -> None:
         self.command = command
         self.argv = parse_command(command)
-        env_t = os.environ.get(TIMEOUT_ENV)
+        env_t = SETTINGS["timeout"] if SETTINGS["timeout"] is not None else os.environ.get(TIMEOUT_ENV)
         self.timeout = float(timeout if timeout is not None else env_t if env_t else DEFAULT_TIMEOUT_S)
         self.capabilities = DEFAULT_CAPABILITIES
         self.capabilities_source = "default (no handshake)"
@@ -382,19 +441,12 @@ class CommandRenderer(Renderer):
     def _handshake(self) -> None:
         why = ""
         try:
-            p = subprocess.Popen([*self.argv, "--capabilities"], stdin=subprocess.DEVNULL,
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
-            try:
-                out, _err = p.communicate(timeout=HANDSHAKE_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                _kill_group(p.pid)
-                p.communicate()
+            code, out = _run_to_files([*self.argv, "--capabilities"], HANDSHAKE_TIMEOUT_S)
+            if code is None:
                 why = f"--capabilities took longer than {HANDSHAKE_TIMEOUT_S:g} s"
-            finally:
-                _kill_group(p.pid)
-            if not why and p.returncode != 0:
-                why = f"--capabilities exited with status {p.returncode}"
-            if not why:
+            elif code != 0:
+                why = f"--capabilities exited with status {code}"
+            else:
                 data = json.loads(out.decode("utf-8", errors="replace"))
                 if isinstance(data, dict):
                     if isinstance(data.get("name"), str) and data["name"]:
@@ -424,10 +476,10 @@ class CommandRenderer(Renderer):
     def render(self, scene: Scene) -> Frame:
         if self._missing:
             raise CandidateError(self._missing)
-        if self._reaper is None:
+        if self._reaper is None and SETTINGS["reaper"]:
             self._reaper = _Reaper()
         tmp = Path(tempfile.mkdtemp(prefix="gfx-oracle-cmd-"))
-        keep = os.environ.get(KEEP_ENV, "") not in ("", "0")
+        keep = SETTINGS["keep"] if SETTINGS["keep"] is not None else os.environ.get(KEEP_ENV, "") not in ("", "0")
         try:
             return self._render_in(scene, tmp, keep)
         finally:
@@ -447,7 +499,8 @@ class CommandRenderer(Renderer):
                                      start_new_session=True)
             except OSError as e:
                 raise CandidateError(f"cannot start {shlex.join(self.argv)}: {e}") from None
-            self._reaper.watch(p.pid)
+            if self._reaper is not None:
+                self._reaper.watch(p.pid)
             try:
                 code = p.wait(self.timeout)
             except subprocess.TimeoutExpired:
@@ -455,7 +508,10 @@ class CommandRenderer(Renderer):
             finally:
                 _kill_group(p.pid)  # the program and anything it left running
                 p.wait()
-                self._reaper.watch(0)
+                if self._reaper is not None:
+                    self._reaper.watch(0)
+                if SETTINGS["sweep"]:
+                    sweep_namespace()
 
         def fail(what: str) -> CandidateError:
             tail = _tail(err_path) or _tail(tmp / "stdout.txt")

@@ -100,7 +100,7 @@ def run(scenes: list[SceneFile], renderers: list[str], out: Path, jobs: int = 1,
     def one_renderer(spec: str) -> None:
         if stop.is_set():
             return
-        w = Worker(spec)
+        w = Worker(spec, hide=(out,))
         w.start()
         infos[spec] = worker_info(w)
         try:
@@ -137,6 +137,7 @@ def render_and_judge(w: Worker, spec: str, sf: SceneFile, ref: tuple[Frame, str]
     if missing:
         return Result(**base, verdict="n/a", message=f"renderer lacks: {', '.join(missing)}")
     kind, payload, dt = w.render(sf.scene, timeout)
+    base["flags"] = list(getattr(w, "flags", []))
     if kind == "error":
         return Result(**base, verdict="error", message=str(payload).strip(), time_s=dt)
     why = check_frame(payload, sf.scene)

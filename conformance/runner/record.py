@@ -29,6 +29,9 @@ class Result:
     stages: list[str] = field(default_factory=list)
     #: ... and the findings behind them: stage, hypothesis, pixels, message, values.
     findings: list[dict[str, Any]] = field(default_factory=list)
+    #: What the judge noticed about how the frame was made, verdict aside (e.g. "imported
+    #: oracle.pipeline": a candidate that loaded the oracle's renderer; docs/SECURITY.md).
+    flags: list[str] = field(default_factory=list)
 
     def to_json(self) -> str:
         def clean(v: Any) -> Any:

@@ -1,147 +1,293 @@
-"""A renderer in its own child process (``multiprocessing`` spawn).
+"""A renderer in its own worker process, sandboxed unless it is a trusted built-in.
 
 A renderer that crashes the interpreter, hangs past its timeout or leaks cannot take the
 run with it: the pair gets ``error`` with the reason and the worker is restarted. It also
 keeps one GL context per process, which pyrender needs.
+
+The worker is a fresh ``python`` started by the judge, under bubblewrap for every
+candidate (:mod:`conformance.runner.sandbox`); it speaks to the judge through two pipes
+in the format of :mod:`conformance.runner.transport`: the judge sends its own pickles
+(the scene), the worker answers with JSON and raw array bytes, which the judge checks
+(dtype, shape, finiteness) before anything else sees them. Nothing a worker sends is ever
+unpickled. Every read and write has a deadline, so no worker (nor a process it left
+holding a pipe) can hang the judge.
 """
 
 from __future__ import annotations
 
-import multiprocessing as mp
+import fcntl
+import json
+import os
+import pickle
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
 import time
-import traceback
+from pathlib import Path
 from typing import Any
 
 from conformance.judging import conventions
+from conformance.runner import sandbox, transport
 from conformance.scene.budgets import WORKER_MEMORY_BYTES
 from oracle.scene import Scene
 
 DEFAULT_TIMEOUT_S = 120.0
 STARTUP_TIMEOUT_S = 180.0
-
+STOP_TIMEOUT_S = 10.0
 
 #: Address-space cap of a worker process (bytes): a renderer that leaks until it is stopped
 #: gets MemoryError or is killed, and its pair an ``error``, instead of taking the machine.
 #: One number for the whole suite: scene budgets are derived from it (conformance/scene/budgets.py).
 MEMORY_LIMIT = WORKER_MEMORY_BYTES
+KEEP_ENV = "GFX_ORACLE_KEEP_TMP"
+
+# The worker's first lines: read the judge's configuration (JSON) from the pipe, cap its
+# memory, die with the judge, set sys.path, then load the transport module by file path.
+_BOOT = """\
+import json, os, sys
+f = os.fdopen({rfd}, "rb")
+c = json.loads(f.read(int.from_bytes(f.read(8), "big")))
+try:
+    import resource
+    resource.setrlimit(resource.RLIMIT_AS, (c["memory_limit"], c["memory_limit"]))
+except (ImportError, ValueError, OSError):
+    pass
+try:
+    import ctypes
+    ctypes.CDLL(None, use_errno=True).prctl(1, 9)  # PR_SET_PDEATHSIG, SIGKILL
+    if os.getppid() != c["parent"] and not c["sandboxed"]:
+        os._exit(0)
+except (OSError, AttributeError):
+    pass
+sys.path[:] = c["path"] + [p for p in sys.path if p not in c["path"]]
+import importlib.util
+spec = importlib.util.spec_from_file_location("gfx_oracle_transport", c["transport"])
+m = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(m)
+m.worker_main(f, c)
+"""
 
 
-def _limit_memory() -> None:
-    try:
-        import resource
-
-        resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
-    except (ImportError, ValueError, OSError):  # not on this platform: run without a cap
-        pass
-
-
-def _worker_main(spec: str, conn) -> None:  # runs in the child process
-    _limit_memory()
-    from conformance.renderers import load_renderer
-
-    try:
-        r = load_renderer(spec)
-        ok, reason = r.availability()
-        info = r.info() if ok else {}
-        conn.send(("ready", ok, reason, info, sorted(r.capabilities), getattr(r, "name", spec),
-                   getattr(r, "conventions", None)))
-    except BaseException as e:  # noqa: BLE001 - any failure to start is "unavailable"
-        conn.send(("ready", False, f"{type(e).__name__}: {e}", {}, [], spec, None))
-        return
-    while True:
-        try:
-            scene = conn.recv()
-        except EOFError:
-            break
-        if scene is None:
-            break
-        t0 = time.perf_counter()
-        try:
-            frame = r.render(scene)
-            msg = ("frame", frame, time.perf_counter() - t0)
-        except BaseException as e:  # noqa: BLE001 - a candidate's exception is its verdict
-            tb = traceback.format_exc(limit=4)
-            msg = ("error", f"render raised {type(e).__name__}: {e}\n{tb}", time.perf_counter() - t0)
-        try:
-            conn.send(msg)
-        except Exception as e:  # noqa: BLE001 - e.g. an unpicklable return value
-            conn.send(("error", f"render returned something that cannot be sent: {e}", msg[2]))
-    try:
-        r.close()
-    except Exception:  # noqa: BLE001
-        pass
+def _keep_tmp() -> bool:
+    return os.environ.get(KEEP_ENV, "") not in ("", "0")
 
 
 class Worker:
-    """One renderer in a child process; restarted after a crash or a timeout."""
+    """One renderer in a worker process; restarted after a crash or a timeout.
 
-    def __init__(self, spec: str) -> None:
+    ``hide``: folders the sandbox must hide besides the goldens and the home (the run's
+    output folder). ``flags``: what the last render was flagged for (e.g. importing the
+    oracle's renderer). ``sandbox`` (also in ``info``): ``"bwrap"``, or ``"none: why"``.
+    """
+
+    def __init__(self, spec: str, hide: tuple[Path, ...] | list[Path] = ()) -> None:
         self.spec = spec
-        self.ctx = mp.get_context("spawn")
-        self.proc = None
-        self.conn = None
+        self.hide = [Path(h) for h in hide]
+        self.proc: subprocess.Popen | None = None
+        self.rfd = self.wfd = -1
+        self.tmp: Path | None = None
         self.available = False
         self.reason = ""
         self.info: dict[str, str] = {}
         self.capabilities: list[str] = []
         self.name = spec
+        self.flags: list[str] = []
+        self.sandbox = ""
+        self.sandboxed = False
+        self._child_wfd = -1
         #: What the renderer declares (conformance.judging.conventions); defaults until it starts.
         self.conventions = conventions.DEFAULT
         #: Why its declaration is invalid ("" when it is fine): a usage error, the run stops.
         self.conventions_error = ""
 
+    # ------------------------------------------------------------------ starting
+    def _plan(self, tmp: Path, afd_args: list[str]) -> tuple[list[str], dict[str, str], str]:
+        """(argv prefix, environment, sandbox label) for this renderer."""
+        if sandbox.trusted(self.spec):
+            return [], dict(os.environ), sandbox.TRUSTED
+        hidden = sandbox.hidden_paths(self.hide)
+        env = sandbox.clean_env(dict(os.environ), hidden, tmp)
+        exe, why = sandbox.probe()
+        if exe is None:
+            return [], env, f"none: {why}"
+        argv0 = None
+        if self.spec.startswith("cmd:"):
+            from conformance.renderers.command import parse_command
+
+            argv0 = parse_command(self.spec[4:])[0]
+        afd_args[:] = sandbox.bwrap_args(hidden, sandbox.keep_paths(argv0), tmp)
+        return [exe], env, sandbox.SANDBOXED
+
     def start(self) -> None:
-        parent, child = self.ctx.Pipe()
-        self.proc = self.ctx.Process(target=_worker_main, args=(self.spec, child), daemon=True)
-        self.proc.start()
-        child.close()
-        self.conn = parent
-        if not parent.poll(STARTUP_TIMEOUT_S):
+        """Start the worker and read its handshake (``available``, ``capabilities``, ...)."""
+        self.flags = []
+        self.tmp = Path(tempfile.mkdtemp(prefix="gfx-oracle-sandbox-"))
+        bw_args: list[str] = []
+        prefix, env, label = self._plan(self.tmp, bw_args)
+        self.sandbox, self.sandboxed = label, label == sandbox.SANDBOXED
+        if label.startswith("none:") and sandbox.strict():
+            self._cleanup_tmp()
+            self.available, self.reason = False, (f"{sandbox.STRICT_ENV}=1 and the candidate cannot be sandboxed: "
+                                                  f"{label[len('none: '):]}")
+            self.info = {"sandbox": label}
+            return
+        to_r, to_w = os.pipe()
+        from_r, from_w = os.pipe()
+        fds = [to_r, from_w]
+        argv = [sys.executable, "-c", _BOOT.format(rfd=to_r)]
+        if prefix:
+            a_r, a_w = os.pipe()
+            os.write(a_w, b"".join(a.encode() + b"\0" for a in bw_args))
+            os.close(a_w)
+            fds.append(a_r)
+            argv = [*prefix, "--args", str(a_r), "--", *argv]
+        try:
+            self.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, env=env, pass_fds=fds,
+                                         start_new_session=True)
+        except OSError as e:
+            for fd in (to_r, to_w, from_r, from_w, *fds[2:]):
+                os.close(fd)
+            self._cleanup_tmp()
+            self.available, self.reason = False, f"cannot start the worker process: {e}"
+            return
+        for fd in fds:
+            os.close(fd)
+        self.rfd, self.wfd, self._child_wfd = from_r, to_w, from_w
+        fcntl.fcntl(to_w, fcntl.F_SETFL, fcntl.fcntl(to_w, fcntl.F_GETFL) | os.O_NONBLOCK)
+        self._handshake(env)
+
+    def _config(self, env: dict[str, str]) -> dict[str, Any]:
+        from conformance.renderers import command
+
+        cmd_t = os.environ.get(command.TIMEOUT_ENV)
+        return {"spec": self.spec, "write_fd": -1, "path": [p for p in sys.path if p], "parent": os.getpid(),
+                "memory_limit": MEMORY_LIMIT, "sandboxed": self.sandboxed,
+                "transport": transport.__file__, "watch_oracle": not sandbox.trusted(self.spec),
+                "command": {"timeout": float(cmd_t) if cmd_t else None, "keep": _keep_tmp(),
+                            "sweep": self.sandboxed, "reaper": not self.sandboxed}}
+
+    def _handshake(self, env: dict[str, str]) -> None:
+        cfg = self._config(env)
+        cfg["write_fd"] = self._child_wfd  # the number the worker inherited it under
+        deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        try:
+            data = json.dumps(cfg).encode()
+            transport.write_all(self.wfd, len(data).to_bytes(8, "big") + data, deadline)
+            doc = transport.read_message(self.rfd, deadline)
+            if doc.get("kind") != "ready":
+                raise transport.ProtocolError(f"expected a ready message, got {doc.get('kind')!r}")
+        except transport.Deadline:
             self.kill()
             self.available, self.reason = False, f"did not start within {STARTUP_TIMEOUT_S:.0f} s"
             return
-        try:
-            _, ok, reason, info, caps, name, declared = parent.recv()
-        except EOFError:
-            code = self.proc.exitcode
+        except (EOFError, OSError):
+            code = self._exit_code()
             self.kill()
             self.available, self.reason = False, f"renderer process died while starting (exit code {code})"
             return
-        self.available, self.reason, self.info, self.capabilities, self.name = ok, reason, info, caps, name
+        except transport.ProtocolError as e:
+            self.kill()
+            self.available, self.reason = False, f"renderer process sent a bad handshake: {e}"
+            return
+        info = doc.get("info") if isinstance(doc.get("info"), dict) else {}
+        caps = doc.get("capabilities") if isinstance(doc.get("capabilities"), list) else []
+        self.available = doc.get("ok") is True
+        self.reason = str(doc.get("reason", ""))[:2000]
+        self.info = {**{str(k)[:200]: str(v)[:2000] for k, v in list(info.items())[:64]}, "sandbox": self.sandbox}
+        self.capabilities = sorted({str(c)[:100] for c in caps[:256]})
+        self.name = str(doc.get("name") or self.spec)[:200]
         try:
-            self.conventions, self.conventions_error = conventions.parse(declared, f"renderer {self.spec!r}"), ""
+            self.conventions = conventions.parse(doc.get("conventions"), f"renderer {self.spec!r}")
+            self.conventions_error = ""
         except conventions.ConventionsError as e:
             self.conventions, self.conventions_error = conventions.DEFAULT, str(e)
 
+    # ------------------------------------------------------------------ stopping
+    def _exit_code(self) -> int | None:
+        if self.proc is None:
+            return None
+        try:
+            code = self.proc.wait(5)
+        except subprocess.TimeoutExpired:
+            return None
+        # bwrap reports a worker killed by signal N as 128 + N
+        return -(code - 128) if self.sandboxed and code > 128 else code
+
+    def _close_fds(self) -> None:
+        for fd in (self.rfd, self.wfd):
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self.rfd = self.wfd = -1
+
+    def _cleanup_tmp(self) -> None:
+        if self.tmp is not None and not _keep_tmp():
+            shutil.rmtree(self.tmp, ignore_errors=True)
+        self.tmp = None
+
     def kill(self) -> None:
-        if self.proc is not None and self.proc.is_alive():
-            self.proc.kill()
-            self.proc.join(5)
+        """Kill the worker and everything it started (its PID namespace, or its process group)."""
+        if self.proc is not None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+            try:
+                self.proc.kill()
+                self.proc.wait(5)
+            except (OSError, subprocess.TimeoutExpired):
+                pass
         self.proc = None
+        self._close_fds()
+        self._cleanup_tmp()
 
     def stop(self) -> None:
-        if self.proc is not None and self.proc.is_alive():
+        """Ask the worker to close its renderer and exit; kill it after STOP_TIMEOUT_S."""
+        if self.proc is not None and self.proc.poll() is None and self.wfd >= 0:
             try:
-                self.conn.send(None)
-                self.proc.join(10)
-            except (BrokenPipeError, OSError):
+                data = pickle.dumps(("stop",))
+                transport.write_all(self.wfd, len(data).to_bytes(8, "big") + data, time.monotonic() + 2)
+                self.proc.wait(STOP_TIMEOUT_S)
+            except (OSError, transport.Deadline, subprocess.TimeoutExpired):
                 pass
         self.kill()
 
+    # ------------------------------------------------------------------ rendering
     def render(self, scene: Scene, timeout: float) -> tuple[str, Any, float]:
-        if self.proc is None or not self.proc.is_alive():
+        """``("frame", Frame, seconds)`` or ``("error", message, seconds)``; the frame is
+        already checked (dtype, shape, finiteness). ``flags`` says what it was flagged for."""
+        self.flags = []
+        if self.proc is None or self.proc.poll() is not None:
+            self.kill()
             self.start()
             if not self.available:
                 return "error", f"renderer could not be restarted: {self.reason}", 0.0
         t0 = time.perf_counter()
+        deadline = time.monotonic() + timeout
         try:
-            self.conn.send(scene)
-            if not self.conn.poll(timeout):
-                self.kill()
-                return "error", f"timed out after {timeout:g} s (killed)", time.perf_counter() - t0
-            return self.conn.recv()
-        except (EOFError, BrokenPipeError, ConnectionResetError):
-            self.proc.join(5)
-            code = self.proc.exitcode
+            data = pickle.dumps(("render", scene), protocol=pickle.HIGHEST_PROTOCOL)
+            transport.write_all(self.wfd, len(data).to_bytes(8, "big") + data, deadline)
+            doc = transport.read_message(self.rfd, deadline)
+            self.flags = transport.flags_of(doc)
+            dt = transport.number(doc.get("time_s"), time.perf_counter() - t0)
+            if doc["kind"] == "error":
+                return "error", str(doc.get("message", ""))[:20000], dt
+            if doc["kind"] != "frame":
+                raise transport.ProtocolError(f"unexpected message kind {doc['kind']!r}")
+            return "frame", transport.frame_from(doc, self.rfd, deadline, scene.height, scene.width), dt
+        except transport.Deadline:
+            self.kill()
+            return "error", f"timed out after {timeout:g} s (killed)", time.perf_counter() - t0
+        except transport.BadFrame as e:
+            return "error", str(e), time.perf_counter() - t0
+        except transport.ProtocolError as e:
+            self.kill()
+            return "error", f"renderer process broke the protocol: {e} (killed)", time.perf_counter() - t0
+        except (EOFError, OSError):
+            code = self._exit_code()
             self.kill()
             return "error", f"renderer process crashed (exit code {code})", time.perf_counter() - t0

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.util
 import json
+import os
 import shlex
 import shutil
 import subprocess
@@ -194,9 +195,12 @@ elif mode == "pfm":
         f.write(img[::-1].astype("<f4").tobytes())  # PFM: bottom row first
     np.save(os.path.join(out, "mask.npy"), np.ones((H, W), np.float32))
 elif mode == "hang":
-    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"])
-    with open(sys.argv[2], "w") as f:
-        f.write(f"{os.getpid()} {child.pid}")
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)", sys.argv[2]])
+    try:  # sandboxed in a run, the file system is read-only: the test finds it by its argv
+        with open(sys.argv[2], "w") as f:
+            f.write(f"{os.getpid()} {child.pid}")
+    except OSError:
+        pass
     time.sleep(600)
 '''
 
@@ -214,6 +218,19 @@ def _gone(pid: int) -> bool:
         return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
     except (FileNotFoundError, ProcessLookupError):
         return True
+
+
+def _with_marker(marker: str) -> list[int]:
+    """Live (non-zombie) processes of this machine whose command line contains ``marker``."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit() and int(d.name) != os.getpid():
+            try:
+                if marker.encode() in (d / "cmdline").read_bytes() and not _gone(int(d.name)):
+                    out.append(int(d.name))
+            except OSError:
+                continue
+    return out
 
 
 def _wait_gone(pids, seconds=10.0) -> bool:
@@ -251,9 +268,13 @@ def test_failing_command_candidates_get_error_with_the_reason(fake, tmp_path):
     info = meta["renderers"][modes["exit1"]]
     assert set(info["capabilities"]) == DEFAULT_CAPABILITIES
     assert "--capabilities exited with status 2" in info["info"]["capabilities"]
-    # the worker was killed at the timeout; the reaper then killed the candidate and its child
-    pids = [int(p) for p in pidfile.read_text().split()]
-    assert _wait_gone(pids), f"candidate processes {pids} survived the timeout"
+    # the worker was killed at the timeout, and with it its PID namespace: the candidate and
+    # its child (found in the host's process table by the marker in their command lines)
+    assert not pidfile.exists()  # the sandbox's file system is read-only
+    t0 = time.monotonic()
+    while _with_marker(str(pidfile)) and time.monotonic() - t0 < 10:
+        time.sleep(0.1)
+    assert not _with_marker(str(pidfile)), "candidate processes survived the timeout"
 
 
 def test_command_timeout_kills_the_process_group(fake, tmp_path, monkeypatch):
