@@ -338,7 +338,7 @@ def build(out: Path) -> Path:
                 "slug": scene_slug[s], "aliasing": is_aliasing_scene(s, str(m.get("topic") or "")),
                 "pairs": [(rn, rslug[rn], frame_names(rn), cells[(s, rn)]) for rn in renderers if (s, rn) in cells],
             })
-        scene_assets = _map(assets.scene_assets, jobs)
+        scene_assets = _scene_assets(out, tmp, jobs)
         env = _env()
         page_env = _csp(env, "scene.js")
         tpl = env.get_template("scene.html")
@@ -436,6 +436,89 @@ def _time(t: Any) -> str:
     if t is None or x is None or not math.isfinite(x):
         return ""
     return f"{x * 1000:.1f} ms" if x < 1 else f"{x:.2f} s"
+
+
+#: Where a scene's image folder records what it was drawn from (see :func:`_scene_assets`).
+ASSETS_KEY_FILE = ".assets.json"
+#: Result fields the scene images do not depend on (a re-run changes them every time).
+VOLATILE_FIELDS = ("time_s",)
+
+
+def _code_digest() -> str:
+    """Digest of the modules that draw a scene's images: a change redraws everything."""
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for p in sorted([*here.glob("*.py"), here.parent / "judging" / "metrics.py"]):
+        h.update(p.name.encode() + p.read_bytes())
+    return h.hexdigest()
+
+
+def _job_key(job: dict, code: str) -> str:
+    """What one scene's images depend on: the scene, its slug, the results lines of its
+    pairs (without :data:`VOLATILE_FIELDS`), the bytes of every frame file the drawing
+    reads (its golden and each pair's frame) and the drawing code."""
+    from conformance.report import assets
+
+    h = hashlib.sha256(code.encode())
+    pairs = [[spec, rs, fb, {k: v for k, v in r.items() if k not in VOLATILE_FIELDS}]
+             for spec, rs, fb, r in job["pairs"]]
+    h.update(json.dumps([job["scene"], job["slug"], job["aliasing"], pairs], sort_keys=True, default=str).encode())
+    out = Path(job["out"])
+    for bases in [["golden"], *(fb for _, _, fb, _ in job["pairs"])]:
+        p = assets._frame_path(out, job["scene"], bases)
+        h.update(b"-" if p is None else hashlib.sha256(p.read_bytes()).digest())
+    return h.hexdigest()
+
+
+def _reuse(old: Path, new: Path, key: str) -> dict | None:
+    """The previous build's result for this scene when its key matches, its images linked
+    (or copied) into the new build; None otherwise."""
+    try:
+        rec = json.loads((old / ASSETS_KEY_FILE).read_text())
+        if rec.get("key") != key:
+            return None
+        try:
+            shutil.copytree(old, new, copy_function=os.link)
+        except OSError:  # no hard links here (another file system)
+            shutil.rmtree(new, ignore_errors=True)
+            shutil.copytree(old, new)
+        return rec["result"]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        shutil.rmtree(new, ignore_errors=True)
+        return None
+
+
+def _scene_assets(out: Path, tmp: Path, jobs: list[dict]) -> list[dict]:
+    """Every scene's images and page data: reused from the previous build where nothing
+    they depend on changed (:func:`_job_key`), drawn (in worker processes) otherwise."""
+    import sys
+
+    from conformance.report import assets
+
+    code = _code_digest()
+    keys, results, todo = [], [None] * len(jobs), []
+    for i, job in enumerate(jobs):
+        try:
+            keys.append(_job_key(job, code))
+        except OSError:
+            keys.append(None)
+        if keys[i] is not None:
+            results[i] = _reuse(out / "images" / job["slug"], Path(job["img_dir"]), keys[i])
+        if results[i] is None:
+            todo.append(i)
+    if todo:
+        print(f"report: drawing the images of {len(todo)} of {len(jobs)} scenes "
+              f"({len(jobs) - len(todo)} unchanged)", file=sys.stderr, flush=True)
+    for i, res in zip(todo, _map(assets.scene_assets, [jobs[i] for i in todo]), strict=True):
+        results[i] = res
+        if keys[i] is not None:
+            try:
+                d = Path(jobs[i]["img_dir"])
+                d.mkdir(parents=True, exist_ok=True)
+                (d / ASSETS_KEY_FILE).write_text(json.dumps({"key": keys[i], "result": res}, default=str))
+            except (OSError, ValueError, TypeError):
+                pass  # not reusable next time; this build is unaffected
+    return results
 
 
 def _map(fn, jobs: list[dict]) -> list[dict]:
