@@ -68,7 +68,8 @@ def judge(sf: SceneFile, renderer: str, frame: Frame, ref: Frame,
     format's rounding (:func:`conformance.judging.precision.thresholds`)."""
     conv = conv or conventions.DEFAULT
     ref_scene, mirrored, _ = conventions.reference_scene(sf.scene, conv)
-    d = precision.derive(frame, ref, ref_scene, conv, mirrored, key=(sf.scene, conventions.key(conv)))
+    what = (mirrored, conv.vertex_precision, ref_scene.samples, ref_scene.subpixel_bits)  # all the ambiguity sees
+    d = precision.derive(frame, ref, ref_scene, conv, mirrored, key=(sf.scene, what))
     m, _ = metrics.compare(frame, d.ref)
     m["coverage_either_way_px"] = float(d.taken_px)
     if any(mesh.material.texture is not None for mesh in sf.scene.meshes):

@@ -160,48 +160,54 @@ class Ambiguity:
 
 def _edge_extremes(lo: NDArray, hi: NDArray, a: int, b: int, px: NDArray, py: NDArray) -> tuple[NDArray, NDArray]:
     """Min and max of the edge function of vertices a -> b at samples (px, py) over the
-    candidate box ``lo <= v <= hi`` (its 16 corners: the function is multilinear)."""
+    candidate boxes ``lo <= v <= hi`` ((n, 3, 2), one per sample), from the box's 16
+    corners: the function is multilinear in the four coordinates."""
     emin = emax = None
-    for ax in (lo[a, 0], hi[a, 0]):
-        for ay in (lo[a, 1], hi[a, 1]):
-            for bx in (lo[b, 0], hi[b, 0]):
-                for by in (lo[b, 1], hi[b, 1]):
+    for ax in (lo[:, a, 0], hi[:, a, 0]):
+        for ay in (lo[:, a, 1], hi[:, a, 1]):
+            for bx in (lo[:, b, 0], hi[:, b, 0]):
+                for by in (lo[:, b, 1], hi[:, b, 1]):
                     e = (bx - ax) * (py - ay) - (by - ay) * (px - ax)
                     emin = e if emin is None else np.minimum(emin, e)
                     emax = e if emax is None else np.maximum(emax, e)
     return emin, emax
 
 
-def _area_extremes(lo: NDArray, hi: NDArray) -> tuple[int, int]:
-    """Min and max of twice the signed area over the candidate box (its 64 corners)."""
-    corners = np.array(np.meshgrid(*[(lo.ravel()[i], hi.ravel()[i]) for i in range(6)], indexing="ij"))
-    v = corners.reshape(6, -1).T.reshape(-1, 3, 2)
-    a = (v[:, 1, 0] - v[:, 0, 0]) * (v[:, 2, 1] - v[:, 0, 1]) - (v[:, 1, 1] - v[:, 0, 1]) * (v[:, 2, 0] - v[:, 0, 0])
-    return int(a.min()), int(a.max())
+def _winding_undecided(lo: NDArray, hi: NDArray) -> NDArray[np.bool_]:
+    """Triangles (T, 3, 2) whose signed area can be 0 or change sign over the candidate box
+    (its 64 corners: twice the area is multilinear in the six coordinates)."""
+    amin = amax = None
+    for k in range(64):
+        v = np.where(((k >> np.arange(6)) & 1).astype(bool).reshape(3, 2), hi, lo)
+        area = (v[:, 1, 0] - v[:, 0, 0]) * (v[:, 2, 1] - v[:, 0, 1]) - (v[:, 1, 1] - v[:, 0, 1]) * (
+            v[:, 2, 0] - v[:, 0, 0])
+        amin = area if amin is None else np.minimum(amin, area)
+        amax = area if amax is None else np.maximum(amax, area)
+    return (amin <= 0) & (amax >= 0)
 
 
-def _undecided(lo: NDArray, hi: NDArray, fixed: NDArray, px: NDArray, py: NDArray) -> NDArray[np.bool_]:
-    """Which samples (px, py) in fixed point one triangle may or may not cover, over the
-    candidate box ``lo <= vertices <= hi`` (the oracle's snapped triangle ``fixed`` is in it)."""
-    area = int((fixed[1, 0] - fixed[0, 0]) * (fixed[2, 1] - fixed[0, 1])
-               - (fixed[1, 1] - fixed[0, 1]) * (fixed[2, 0] - fixed[0, 0]))
-    order = [0, 1, 2] if area >= 0 else [0, 2, 1]
-    lo, hi, fixed = lo[order], hi[order], fixed[order]
+def _undecided(lo: NDArray, hi: NDArray, fixed: NDArray, px: NDArray, py: NDArray,
+               flat: NDArray) -> NDArray[np.bool_]:
+    """Which samples (px, py) in fixed point their triangle may or may not cover, over the
+    candidate box ``lo <= vertices <= hi`` ((n, 3, 2) per sample; the oracle's snapped
+    triangle ``fixed`` is in it); ``flat``: the triangle's winding is undecided."""
+    area = (fixed[:, 1, 0] - fixed[:, 0, 0]) * (fixed[:, 2, 1] - fixed[:, 0, 1]) - (
+        fixed[:, 1, 1] - fixed[:, 0, 1]) * (fixed[:, 2, 0] - fixed[:, 0, 0])
+    swap = area < 0  # counterclockwise, as the oracle rasterizes
+    lo, hi, fixed = (np.where(swap[:, None, None], x[:, [0, 2, 1]], x) for x in (lo, hi, fixed))
     sure = np.ones(px.shape, bool)
     could = np.ones(px.shape, bool)
     could_rev = np.ones(px.shape, bool)
     for a, b in ((1, 2), (2, 0), (0, 1)):
         emin, emax = _edge_extremes(lo, hi, a, b, px, py)
-        dx, dy = int(fixed[b, 0] - fixed[a, 0]), int(fixed[b, 1] - fixed[a, 1])
-        bias = 0 if (dy == 0 and dx < 0) or dy < 0 else 1  # the oracle's top-left rule
-        fixed_edge = bool(np.all(lo[[a, b]] == hi[[a, b]]))
+        dx, dy = fixed[:, b, 0] - fixed[:, a, 0], fixed[:, b, 1] - fixed[:, a, 1]
+        bias = np.where(((dy == 0) & (dx < 0)) | (dy < 0), 0, 1)  # the oracle's top-left rule
+        fixed_edge = np.all(lo[:, [a, b]] == hi[:, [a, b]], axis=(1, 2))
         sure &= (emin > 0) | (fixed_edge & (emin - bias >= 0))
-        could &= (emax > 0) | ((emax == 0) & (not fixed_edge or bias == 0))
+        could &= (emax > 0) | ((emax == 0) & (~fixed_edge | (bias == 0)))
         could_rev &= emin <= 0
-    a_lo, a_hi = _area_extremes(lo, hi)
-    if a_lo <= 0 <= a_hi:  # the winding itself is undecided (a sliver): nothing is sure
-        return could | could_rev
-    return could & ~sure
+    # a triangle whose winding is undecided (a sliver): nothing about it is sure
+    return np.where(flat, could | could_rev, could & ~sure)
 
 
 def ambiguity(scene: Scene, conv: Conventions, covered_prim: tuple[NDArray, NDArray] | None = None) -> Ambiguity:
@@ -233,24 +239,25 @@ def ambiguity(scene: Scene, conv: Conventions, covered_prim: tuple[NDArray, NDAr
     zbuf, prim = covered_prim if covered_prim is not None else zbuffer(fixed, wt.screen, wt.depth, w, h, offs, bits)
     covered = (prim >= 0).sum(axis=2)
     amb = np.zeros((h, w, n_s), bool)
-    for t in loose:
-        x0 = max(0, int(lo[t, :, 0].min()) >> bits)
-        x1 = min(w - 1, int(hi[t, :, 0].max()) >> bits)
-        y0 = max(0, int(lo[t, :, 1].min()) >> bits)
-        y1 = min(h - 1, int(hi[t, :, 1].max()) >> bits)
-        if x0 > x1 or y0 > y1:
-            continue
-        gx, gy = np.meshgrid(np.arange(x0, x1 + 1), np.arange(y0, y1 + 1), indexing="xy")
-        pxi = np.repeat(gx.ravel(), n_s)
-        pyi = np.repeat(gy.ravel(), n_s)
-        si = np.tile(np.arange(n_s), gx.size)
+    x0 = np.maximum(0, lo[loose, :, 0].min(axis=1) >> bits)
+    x1 = np.minimum(w - 1, hi[loose, :, 0].max(axis=1) >> bits)
+    y0 = np.maximum(0, lo[loose, :, 1].min(axis=1) >> bits)
+    y1 = np.minimum(h - 1, hi[loose, :, 1].max(axis=1) >> bits)
+    bw, bh = np.maximum(x1 - x0 + 1, 0), np.maximum(y1 - y0 + 1, 0)
+    count = bw * bh * n_s  # sample points in each loose triangle's box
+    flat = _winding_undecided(lo[loose], hi[loose])
+    for part in np.array_split(np.arange(len(loose)), max(1, int(count.sum()) // (1 << 20) + 1)):
+        cnt = count[part]
+        k = np.repeat(part, cnt)  # index into loose, per sample point
+        j = np.arange(len(k)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        si, pix = j % n_s, j // n_s
+        pxi, pyi = x0[k] + pix % bw[k], y0[k] + pix // bw[k]
+        t = loose[k]
         px, py = pxi * one + offs[si, 0], pyi * one + offs[si, 1]
-        und = _undecided(lo[t], hi[t], fixed[t], px, py)
-        if not und.any():
-            continue
-        pxi, pyi, si = pxi[und], pyi[und], si[und]
+        und = _undecided(lo[t], hi[t], fixed[t], px, py, flat[k])
+        t, pxi, pyi, si, px, py = t[und], pxi[und], pyi[und], si[und], px[und], py[und]
         row = h - 1 - pyi
-        z = _depth_at(wt.screen[t], wt.depth[t], (px[und] / one, py[und] / one))
+        z = _depth_at(wt.screen[t], wt.depth[t], px / one, py / one)
         visible = (prim[row, pxi, si] == t) | (z <= zbuf[row, pxi, si])
         amb[row[visible], pxi[visible], si[visible]] = True
     covered_amb = (amb & (prim >= 0)).sum(axis=2)
@@ -261,17 +268,17 @@ def ambiguity(scene: Scene, conv: Conventions, covered_prim: tuple[NDArray, NDAr
                      precision=conv.vertex_precision, bits=bits)
 
 
-def _depth_at(tri: NDArray, depth: NDArray, p: tuple[NDArray, NDArray]) -> NDArray:
-    """Window depth of one triangle at points p, linear in screen space (OpenGL 4.6 14.6.1),
-    extrapolated outside it; +inf for a triangle of zero area."""
-    (xa, ya), (xb, yb), (xc, yc) = tri
+def _depth_at(tri: NDArray, depth: NDArray, x: NDArray, y: NDArray) -> NDArray:
+    """Window depth of triangles (n, 3, 2) at points (x, y), linear in screen space (OpenGL
+    4.6 section 14.6.1), extrapolated outside them; +inf for a triangle of zero area."""
+    (xa, ya), (xb, yb), (xc, yc) = (tri[:, i].T for i in range(3))
     den = (xb - xa) * (yc - ya) - (yb - ya) * (xc - xa)
-    if den == 0:
-        return np.full(p[0].shape, np.inf)
-    x, y = p
+    ok = den != 0
+    den = np.where(ok, den, 1.0)
     lb = ((x - xa) * (yc - ya) - (y - ya) * (xc - xa)) / den
     lc = ((xb - xa) * (y - ya) - (yb - ya) * (x - xa)) / den
-    return (1.0 - lb - lc) * depth[0] + lb * depth[1] + lc * depth[2]
+    z = (1.0 - lb - lc) * depth[:, 0] + lb * depth[:, 1] + lc * depth[:, 2]
+    return np.where(ok, z, np.inf)
 
 
 def admissible(frame: Frame, amb: Ambiguity) -> NDArray[np.bool_]:
