@@ -206,6 +206,16 @@ def check_geometry(scene: Any) -> list[NDArray[np.float64]]:
                              f"world, eye or clip coordinates reach {worst:.3g} (after the mesh's transform "
                              f"and the camera), beyond float32's {FLOAT32_MAX:.3g}; with this transform and camera "
                              f"positions must stay within +-{FLOAT32_MAX / gain:.3g}")
+        if mesh.material.needs_normals:
+            from oracle.shading import normal_matrix_robust
+
+            try:
+                normal_matrix_robust(mesh.model)
+            except ValueError:
+                raise FieldError(f"meshes[{i}].transform",
+                                 "its 3x3 part is singular even scaled to a largest entry of 1 (det < 1e-300), so "
+                                 "normals cannot be transformed; scales along the axes may differ by up to about "
+                                 "1e100") from None
         worlds.append(w)
     return worlds
 

@@ -46,11 +46,10 @@ from oracle.raster import (
     snap,
 )
 from oracle.scene import Frame, Mesh, Scene
-from oracle.shading import ambient, diffuse, face_normals, n_dot_half, specular, vertex_normals
+from oracle.shading import ambient, diffuse, face_normals, n_dot_half, specular, transform_normals, vertex_normals
 from oracle.surface import ambient_with_occlusion, bump_normal, marble, normal_map, triangle_tangents, wood
 from oracle.texture import mip_level
 from oracle.texturing import TextureSampler
-from oracle.transform import normal_matrix
 from oracle.vector import normalize
 
 
@@ -101,10 +100,7 @@ def _setup(scene: Scene, view: NDArray, proj: NDArray) -> tuple[list[_MeshData],
         if mesh.material.needs_normals:
             n = mesh.normals if mesh.normals is not None else vertex_normals(
                 mesh.positions, mesh.indices)
-            nm = n @ normal_matrix(mesh.model).T
-            if np.any(np.sum(nm * nm, axis=-1) < 1e-20):  # a large scale shrinks them: rescale, same directions
-                nm = n @ (normal_matrix(mesh.model) / np.max(np.abs(normal_matrix(mesh.model)))).T
-            normals = normalize(nm)
+            normals = transform_normals(n, mesh.model)
         data.append(_MeshData(world[:, :3] / world[:, 3:], eye[:, 2] / eye[:, 3], normals))
     return data, clips
 

@@ -167,5 +167,31 @@ def vertex_normals(
     return out
 
 
+def normal_matrix_robust(model: ArrayLike) -> Array:
+    """The normal matrix ``(M_3x3^-1)^T`` (OpenGL 2.1 section 2.12.1) up to a positive factor,
+    for any scale: ``M`` and ``M / s`` carry normals the same way for ``s > 0``, so when the
+    inverse is singular (``det < 1e-300``, e.g. a uniform scale of 1e-101) or its entries are
+    tiny (a scale of 1e13), ``M_3x3`` is divided by its largest entry first and the result
+    by its own. Raises ``ValueError`` when even that is singular (axis scales differing by
+    more than about 1e100)."""
+    from oracle.transform import normal_matrix
+
+    m = np.asarray(model, dtype=np.float64)
+    try:
+        nm = normal_matrix(m)
+        if np.max(np.abs(nm)) >= 1e-10:
+            return nm
+    except ValueError:
+        pass
+    m3 = m[:3, :3] / np.max(np.abs(m[:3, :3]))
+    nm = normal_matrix(m3)
+    return nm / np.max(np.abs(nm))
+
+
+def transform_normals(n: ArrayLike, model: ArrayLike) -> Array:
+    """Unit normals ``normalize(N n)`` with ``N`` :func:`normal_matrix_robust` of ``model``."""
+    return normalize(np.asarray(n, dtype=np.float64) @ normal_matrix_robust(model).T)
+
+
 SHADING_FREQUENCIES = ("flat", "gouraud", "phong")
 """Seed "To sum up": shading per face (flat), per vertex (Gouraud), per pixel (Phong)."""
