@@ -22,9 +22,12 @@ TEXTURE_BAND_METRICS = ("texture_band_outside_px", "texture_band_outside_frac", 
                         "texture_band_max_excess", "texture_band_mean_width", "texture_aniso_outside_iso_px")
 #: What a scene with a band-limited reference adds (aliasing energy and its null-test floor).
 ALIASING_METRICS = ("ae_db", "ae_floor_db")
+#: What the judge adds itself: pixels the declared vertex precision leaves ambiguous
+#: (conformance.judging.judge) and the most negative color.
+JUDGE_METRICS = ("coverage_either_way_px", "min_color")
 #: Every metric a scene's ``[[checks]]`` may name: the judge measures exactly these
 #: (``min_color`` is always checked). A check naming anything else is refused at load.
-CHECK_METRICS = (*COMPARE_METRICS, *TEXTURE_BAND_METRICS, *ALIASING_METRICS, "min_color")
+CHECK_METRICS = (*COMPARE_METRICS, *TEXTURE_BAND_METRICS, *ALIASING_METRICS, *JUDGE_METRICS)
 #: SSIM's smallest image side (skimage's 7 px window): smaller frames are judged without SSIM.
 SSIM_MIN_SIDE = 7
 

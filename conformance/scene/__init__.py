@@ -11,7 +11,6 @@ from __future__ import annotations
 import difflib
 import hashlib
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,12 +23,12 @@ from oracle import scene as osc
 from oracle.limits import RADIANCE_MAX, FieldError
 from oracle.transform import compose, rodrigues, rotate_x, rotate_y, rotate_z, scale, translate
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
 SCENES_DIR = Path(__file__).parent.parent / "scenes"
+
+
+#: Coordinates (mesh positions, eye, target, light positions, translations) are within
+#: +-COORD_MAX: squared distances stay far inside float64 and positions inside float32.
+COORD_MAX = 1e12
 
 
 class SceneError(ValueError):
@@ -56,20 +55,20 @@ class F:
 
 
 _OP = {
-    "translate": F("vec3", None),
+    "translate": F("vec3", None, lo=-COORD_MAX, hi=COORD_MAX),
     "scale": F("color", None, lo=0.0, lo_open=True),
     "rotate_x_deg": F("float", None),
     "rotate_y_deg": F("float", None),
     "rotate_z_deg": F("float", None),
-    "axis": F("vec3", None),
+    "axis": F("vec3", None, lo=-COORD_MAX, hi=COORD_MAX),
     "angle_deg": F("float", None),
 }
 
 _TRANSFORM = {
     "ops": F("tables", [], sub=_OP, doc="explicit sequence, first listed acts first (seed: right to left)"),
-    "translate": F("vec3", [0.0, 0.0, 0.0], doc="translation, applied last"),
+    "translate": F("vec3", [0.0, 0.0, 0.0], lo=-COORD_MAX, hi=COORD_MAX, doc="translation, applied last"),
     "rotate_deg": F("vec3", [0.0, 0.0, 0.0], doc="Euler angles R_x R_y R_z, degrees"),
-    "axis": F("vec3", None, doc="Rodrigues rotation axis (with angle_deg)"),
+    "axis": F("vec3", None, lo=-COORD_MAX, hi=COORD_MAX, doc="Rodrigues rotation axis (with angle_deg)"),
     "angle_deg": F("float", 0.0, doc="Rodrigues rotation angle, degrees"),
     "scale": F("color", 1.0, lo=0.0, lo_open=True, doc="uniform or per-axis scale, applied first"),
 }
@@ -150,15 +149,16 @@ _SHADOW = {
     "near": F("float", 0.1, lo=0.0, lo_open=True),
     "far": F("float", 50.0, lo=0.0, lo_open=True),
     "extent": F("float", 5.0, lo=0.0, lo_open=True, doc="directional: orthographic half size"),
-    "center": F("vec3", [0.0, 0.0, 0.0], doc="directional: the point the shadow camera looks at"),
+    "center": F("vec3", [0.0, 0.0, 0.0], lo=-COORD_MAX, hi=COORD_MAX,
+                doc="directional: the point the shadow camera looks at"),
     "distance": F("float", 20.0, lo=0.0, lo_open=True, doc="directional: shadow camera distance"),
 }
 
 _LIGHT = {
     "type": F("str", "point", choices=("point", "spot", "directional")),
-    "position": F("vec3", None, doc="point, spot"),
-    "target": F("vec3", None, doc="spot: where the cone points"),
-    "direction": F("vec3", None, doc="directional: the direction light travels"),
+    "position": F("vec3", None, lo=-COORD_MAX, hi=COORD_MAX, doc="point, spot"),
+    "target": F("vec3", None, lo=-COORD_MAX, hi=COORD_MAX, doc="spot: where the cone points"),
+    "direction": F("vec3", None, lo=-COORD_MAX, hi=COORD_MAX, doc="directional: the direction light travels"),
     "cutoff_deg": F("float", 30.0, lo=0.0, hi=90.0, lo_open=True, hi_open=True, doc="spot: cone half-angle"),
     "intensity": F("color", 1.0, lo=0.0, hi=RADIANCE_MAX, doc="I in I / r^2 (directional: irradiance)"),
     "shadow": F("table", None, sub=_SHADOW, doc="absent: the light casts no shadow"),
@@ -191,9 +191,9 @@ SCHEMA: dict[str, F] = {
     }),
     "camera": F("table", required=True, sub={
         "type": F("str", "perspective", choices=("perspective", "orthographic")),
-        "eye": F("vec3", required=True),
-        "target": F("vec3", required=True),
-        "up": F("vec3", [0.0, 1.0, 0.0]),
+        "eye": F("vec3", required=True, lo=-COORD_MAX, hi=COORD_MAX),
+        "target": F("vec3", required=True, lo=-COORD_MAX, hi=COORD_MAX),
+        "up": F("vec3", [0.0, 1.0, 0.0], lo=-COORD_MAX, hi=COORD_MAX),
         "fov_y_deg": F("float", 45.0, lo=0.0, hi=180.0, lo_open=True, hi_open=True),
         "near": F("float", 0.1, lo=0.0, lo_open=True),
         "far": F("float", 100.0, lo=0.0, lo_open=True),
@@ -524,8 +524,8 @@ def _mesh(m: dict[str, Any], materials: dict[str, osc.Material], texs: dict[str,
         pos = np.array(m["positions"], dtype=np.float64)
         if pos.shape[1] != 3:
             raise v.fail(f"{path}.positions", f"rows must have 3 numbers, got {pos.shape[1]}")
-        if np.any(np.abs(pos) > 1e12):
-            raise v.fail(f"{path}.positions", "coordinates must be within +-1e12")
+        if np.any(np.abs(pos) > COORD_MAX):
+            raise v.fail(f"{path}.positions", "coordinates must be within +-1e12 (COORD_MAX)")
         idx_raw = np.array(m["indices"], dtype=np.float64)
         if idx_raw.shape[1] != 3 or np.any(idx_raw != np.round(idx_raw)):
             raise v.fail(f"{path}.indices", "rows must be 3 integers")
@@ -584,19 +584,6 @@ def _mesh(m: dict[str, Any], materials: dict[str, osc.Material], texs: dict[str,
         raise v.fail(path, str(e)) from None
 
 
-def _read_toml(text: str, v: _Validator) -> dict[str, Any]:
-    depth = validate.toml_nesting(text)
-    if depth > validate.MAX_TOML_NESTING:
-        raise SceneError(f"{v.source}: arrays or inline tables nested more than {validate.MAX_TOML_NESTING} deep "
-                         f"(accepted: 1-{validate.MAX_TOML_NESTING}; the scene format needs at most 3)")
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise SceneError(f"{v.source}: not valid TOML: {e}") from None
-    except RecursionError:
-        raise SceneError(f"{v.source}: nested too deeply for the TOML parser") from None
-
-
 def _whole_scene_checks(d: dict[str, Any], v: _Validator) -> int:
     """Vocabularies, SSIM's window and the budgets (validate.py); returns the texels left."""
     for fld, msg in validate.vocabulary_problems(d):
@@ -610,20 +597,13 @@ def _whole_scene_checks(d: dict[str, Any], v: _Validator) -> int:
     return budgets.TEXEL_BUDGET - used
 
 
-def _field_in_file(e: FieldError, d: dict[str, Any]) -> str:
-    """A FieldError's field as the scene file names it (a mesh's material by its name)."""
-    import re
-
-    m = re.fullmatch(r"meshes\[(\d+)\]\.material\.(\w+)", e.field)
-    if m:
-        return f"materials.{d['meshes'][int(m.group(1))]['material']}.{m.group(2)}"
-    return e.field
-
-
 def parse_scene(text: str, source: str = "<string>", name: str | None = None) -> SceneFile:
     """Parse and validate scene TOML text; ``source`` names the file in error messages."""
     v = _Validator(source)
-    raw = _read_toml(text, v)
+    try:
+        raw = validate.read_toml(text)
+    except ValueError as e:
+        raise SceneError(f"{source}: {e}") from None
     if not raw:
         raise SceneError(f"{source}: the file is empty (a scene needs topic, image, camera, materials, meshes)")
     d = v.table(raw, "", SCHEMA)
@@ -674,7 +654,7 @@ def parse_scene(text: str, source: str = "<string>", name: str | None = None) ->
                           samples=img["samples"], subpixel_bits=img["subpixel_bits"],
                           requires=tuple(d["requires"]))
     except FieldError as e:
-        raise v.fail(_field_in_file(e, d), e.reason) from None
+        raise v.fail(validate.field_in_file(e.field, d), e.reason) from None
     except ValueError as e:
         raise v.fail("image", str(e)) from None
     checks = []
@@ -725,14 +705,6 @@ def load_scene(name_or_path: str | Path) -> SceneFile:
     return parse_scene(text, source=str(p), name=p.stem)
 
 
-def _check_pattern(pat: str) -> None:
-    if pat.endswith(".toml"):
-        return
-    if "/" in pat or "\\" in pat or ".." in pat or "\0" in pat:
-        raise SceneError(f"--scene {pat!r}: a scene name or glob must not contain '/', '\\' or '..' "
-                         "(names are letters, digits, '_', '-', '.'; give a path ending in .toml for a file)")
-
-
 def select_scenes(patterns: list[str] | None) -> list[SceneFile]:
     """Scenes matching names, globs (fnmatch) or .toml paths; all canonical scenes if None.
 
@@ -746,7 +718,9 @@ def select_scenes(patterns: list[str] | None) -> list[SceneFile]:
         out = []
         names = scene_names()
         for pat in patterns:
-            _check_pattern(pat)
+            bad = validate.pattern_problem(pat)
+            if bad:
+                raise SceneError(bad)
             if pat.endswith(".toml"):
                 out.append(load_scene(pat))
                 continue

@@ -45,6 +45,11 @@ BYTES_PER_SAMPLE = 1280
 #: scene takes 1.2 million).
 SAMPLE_BUDGET = WORKER_MEMORY_BYTES // BYTES_PER_SAMPLE
 
+#: Peak bytes per shadow-map texel (depth-only pass): measured 58-59 bytes with the map
+#: fully covered (20 where mostly empty), 64 with a margin. Shadow maps share the render's
+#: memory: samples x BYTES_PER_SAMPLE + shadow texels x this must fit the worker.
+BYTES_PER_SHADOW_TEXEL = 64
+
 #: Peak bytes per texel while a texture is made and sampled: decoding (16-bit RGBA, 8 B),
 #: float64 RGB and its sRGB decode temporaries (~100 B measured), the mip pyramid (+1/3).
 BYTES_PER_TEXEL = 128

@@ -48,6 +48,45 @@ def toml_nesting(text: str, limit: int = MAX_TOML_NESTING) -> int:
     return best
 
 
+def read_toml(text: str) -> dict[str, Any]:
+    """Parse TOML text after checking its nesting; ValueError with the reason otherwise
+    (tomllib's RecursionError never escapes)."""
+    import sys
+
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+
+    depth = toml_nesting(text)
+    if depth > MAX_TOML_NESTING:
+        raise ValueError(f"arrays or inline tables nested more than {MAX_TOML_NESTING} deep (accepted: "
+                         f"1-{MAX_TOML_NESTING}; the scene format needs at most 3)")
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"not valid TOML: {e}") from None
+    except RecursionError:
+        raise ValueError("nested too deeply for the TOML parser") from None
+
+
+def field_in_file(field: str, d: dict[str, Any]) -> str:
+    """An oracle FieldError's field as the scene file names it (a mesh's material by name)."""
+    m = re.fullmatch(r"meshes\[(\d+)\]\.material\.(\w+)", field)
+    if m:
+        return f"materials.{d['meshes'][int(m.group(1))]['material']}.{m.group(2)}"
+    return field
+
+
+def pattern_problem(pat: str) -> str:
+    """Why a ``--scene`` pattern is refused ("" if it is not): a name or glob cannot hold a
+    path separator or ``..`` (a path to a file ends in ``.toml``)."""
+    if pat.endswith(".toml") or not any(x in pat for x in ("/", "\\", "..", "\0")):
+        return ""
+    return (f"--scene {pat!r}: a scene name or glob must not contain '/', '\\' or '..' (names are letters, "
+            "digits, '_', '-', '.'; give a path ending in .toml for a file)")
+
+
 def suggest(key: str, options) -> str:
     close = difflib.get_close_matches(key, list(options), n=1)
     return f" (did you mean '{close[0]}'?)" if close else ""
@@ -104,13 +143,22 @@ def sample_problem(d: dict[str, Any]) -> tuple[str, str] | None:
         return None  # the scene constructor reports the bad name
     per_px = max(n_s, 64 if d["reference"] != "none" else 1)
     total = img["width"] * img["height"] * per_px
-    if total <= budgets.SAMPLE_BUDGET:
-        return None
     what = (f"width x height x samples = {img['width']} x {img['height']} x {per_px}"
             + (" (the band-limited reference takes 64 per pixel)" if per_px > n_s else ""))
-    return "image", budgets.over(what, total, budgets.SAMPLE_BUDGET,
-                                 f"{budgets.BYTES_PER_SAMPLE} bytes per sample, {budgets.MEMORY_BASIS}",
-                                 "lower the resolution or the samples")
+    if total > budgets.SAMPLE_BUDGET:
+        return "image", budgets.over(what, total, budgets.SAMPLE_BUDGET,
+                                     f"{budgets.BYTES_PER_SAMPLE} bytes per sample, {budgets.MEMORY_BASIS}",
+                                     "lower the resolution or the samples")
+    maps = [(i, lt["shadow"]["size"]) for i, lt in enumerate(d["lights"])
+            if lt["shadow"] is not None and lt["shadow"]["method"] == "map"]
+    need = total * budgets.BYTES_PER_SAMPLE + sum(s * s for _, s in maps) * budgets.BYTES_PER_SHADOW_TEXEL
+    if need <= budgets.WORKER_MEMORY_BYTES:
+        return None
+    sizes = " + ".join(f"{s}^2" for _, s in maps)
+    return f"lights[{maps[-1][0]}].shadow.size", budgets.over(
+        f"render memory: {total:,} samples x {budgets.BYTES_PER_SAMPLE} B + shadow maps {sizes} texels x "
+        f"{budgets.BYTES_PER_SHADOW_TEXEL} B (bytes)", need, budgets.WORKER_MEMORY_BYTES, budgets.MEMORY_BASIS,
+        "make the shadow maps or the image smaller")
 
 
 def texture_problems(d: dict[str, Any]) -> tuple[list[tuple[str, str]], int]:

@@ -131,6 +131,16 @@ CASES = {
         ["meshes[0].normals[1]", "length >= 1e-12", "[0.0, 0.0, 0.0]"]),
     "light_on_the_surface": (LIT.replace("INTENSITY", "1").replace("[0, 0, 1]", "[0.25, 0.25, 0]"),
                              ["lights[0].position", "lies on mesh 'tri' (distance 0)"]),
+    "eye_beyond_coordinate_range": (_edit("eye = [0, 0, 2]", "eye = [1e20, 0, 2]"),
+                                    ["field 'camera.eye[0]'", "must be in [-1e+12, 1e+12], got 1e+20"]),
+    "light_beyond_coordinate_range": (LIT.replace("INTENSITY", "1").replace("[0, 0, 1]", "[0, 0, 1e300]"),
+                                      ["field 'lights[0].position[2]'", "must be in [-1e+12, 1e+12]"]),
+    "lit_transform_singular_for_normals": (LIT.replace("INTENSITY", "1") + "[meshes.transform]\nscale = [1, 1, 1e-301]\n",
+                                           ["meshes[0].transform", "singular", "normals cannot be transformed"]),
+    "two_8192_shadow_maps": (LIT.replace("INTENSITY", "1").replace(
+        "position = [0, 0, 1]", 'type = "spot"\nposition = [0, 0, 1]\ntarget = [0, 0, 0]') + "[lights.shadow]\nsize = 8192\n"
+        + '[[lights]]\ntype = "spot"\nposition = [0, 1, 1]\ntarget = [0, 0, 0]\n[lights.shadow]\nsize = 8192\n',
+        ["field 'lights[1].shadow.size'", "shadow maps 8192^2 + 8192^2 texels", "exceeds the budget"]),
     # vocabularies, with a did-you-mean
     "misspelled_capability": (_edit('topic = "t"', 'topic = "t"\nrequires = ["coverage", "perspectiv"]'),
                               ["field 'requires[1]'", "unknown capability 'perspectiv'", "did you mean 'perspective'"]),
@@ -270,15 +280,34 @@ def test_extreme_but_finite_values_render_finite(edit, tmp_path):
     assert np.all(np.isfinite(fr.color)) and not np.any(np.isnan(fr.depth))
 
 
-def test_lit_mesh_scaled_by_1e13_renders():
-    # its normal matrix shrinks normals to 1e-13: the oracle rescales it instead of refusing to normalize
+def test_lit_mesh_scaled_by_2e12_renders():
+    # its normal matrix shrinks unit normals to 5e-13 < 1e-12: the oracle rescales it instead of refusing
     from conformance.scene import parse_scene
     from oracle.pipeline import render
 
-    text = LIT.replace("INTENSITY", "1").replace("[0, 0, 1]", "[0, 0, 3e13]") + "[meshes.transform]\nscale = 1e13\n"
-    text = text.replace("eye = [0, 0, 2]", "eye = [0, 0, 2e13]").replace("[camera]", "[camera]\nfar = 1e15")
+    text = LIT.replace("INTENSITY", "1").replace("[0, 0, 1]", "[0, 0, 1e12]") + "[meshes.transform]\nscale = 2e12\n"
+    text = text.replace("eye = [0, 0, 2]", "eye = [0.1e12, 0.1e12, 5e11]").replace(
+        "target = [0, 0, 0]", "target = [0.1e12, 0.1e12, 0]").replace("[camera]", "[camera]\nfar = 1e12")
     fr = render(parse_scene(text, "big.toml").scene)
     assert np.all(np.isfinite(fr.color)) and fr.aovs["mask"].sum() > 100 and fr.color.max() > 0
+
+
+def test_lit_mesh_scaled_by_1e_minus_101_renders():
+    # det(M) = 1e-303 is "singular" to the inverse: the normal matrix is formed from M scaled to 1
+    from conformance.scene import parse_scene
+    from oracle.pipeline import render
+
+    text = LIT.replace("INTENSITY", "1") + "[meshes.transform]\nscale = 1e-101\n"
+    fr = render(parse_scene(text, "small.toml").scene)
+    assert np.all(np.isfinite(fr.color))
+
+
+def test_one_8192_shadow_map_fits_the_budget():
+    from conformance.scene import parse_scene
+
+    text = LIT.replace("INTENSITY", "1").replace("position = [0, 0, 1]", 'type = "spot"\nposition = [0, 0, 1]\n'
+                                                 'target = [0, 0, 0]') + "[lights.shadow]\nsize = 8192\n"
+    assert parse_scene(text, "one_map.toml").scene.lights[0].shadow.size == 8192
 
 
 def test_bright_light_within_float32_renders_finite():
