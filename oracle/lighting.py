@@ -2,9 +2,9 @@
 
 ``incident(light, x)`` gives, per shading point, the unit direction to the light ``l``
 and the energy arriving ``E`` (seed: ``I / r^2`` for point and spot lights; the
-irradiance itself for a directional light, which is at infinity). ``Shadows`` builds the
-shadow passes a scene needs (a depth map per light with ``method = "map"``, nothing for
-``ray``) and answers visibility per point.
+irradiance itself for a directional light, which is at infinity); ``light_matrix(light)``
+the view-projection of a light's shadow map (the pipeline's shadow stage,
+:mod:`oracle.pipeline.shadows`, builds the passes and answers visibility).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from oracle import shadow as sh
-from oracle.scene import DirectionalLight, Light, PointLight, Scene, SpotLight
+from oracle.scene import DirectionalLight, Light, PointLight, SpotLight
 
 
 def incident(light: Light, x: NDArray) -> tuple[NDArray, NDArray]:
@@ -46,43 +46,4 @@ def light_matrix(light: Light) -> NDArray:
     raise ValueError("light_matrix: point lights have no shadow map (use method 'ray')")
 
 
-class Shadows:
-    """The scene's shadow passes, built on construction; ``passes`` says which were built."""
-
-    def __init__(self, scene: Scene, world_triangles: NDArray, passes: list[str],
-                 work: dict[str, int] | None = None) -> None:
-        self.tris = world_triangles
-        self.work = work if work is not None else {}
-        self.maps: dict[int, tuple[NDArray, NDArray, NDArray]] = {}
-        for k, light in enumerate(scene.lights):
-            if light.shadow is None:
-                continue
-            if light.shadow.method == "map":
-                vp = light_matrix(light)
-                depth, slope = sh.depth_map(self.tris, vp, light.shadow.size)
-                self.maps[k] = (vp, depth, slope)
-                passes.append(f"shadow_map:{k}:{light.shadow.size}")
-                self.work["shadow_map_texels"] = self.work.get("shadow_map_texels", 0) + depth.size
-            else:
-                passes.append(f"shadow_ray:{k}")
-
-    def visibility(self, k: int, light: Light, x: NDArray) -> NDArray | None:
-        """Fraction of light k reaching points x (n,), or None when it casts no shadow.
-
-        Seed "Shadow mapping", step 2: project the points to the light and compare depths
-        (``method = "map"``), or trace shadow rays (``"ray"``, the truth)."""
-        s = light.shadow
-        if s is None:
-            return None
-        if s.method == "map":
-            vp, depth, slope = self.maps[k]
-            return sh.shadow_map_visibility(x, vp, depth, slope, s.constant_bias, s.slope_bias, s.pcf)
-        self.work["shadow_rays"] = self.work.get("shadow_rays", 0) + int(np.prod(x.shape[:-1]))
-        if isinstance(light, DirectionalLight):
-            vis = sh.ray_visible(x, light.direction, self.tris, kind="directional", offset=1e-6)
-        else:
-            vis = sh.ray_visible(x, light.position, self.tris, kind="point", offset=1e-6)
-        return vis.astype(np.float64)
-
-
-__all__ = ["incident", "light_matrix", "Shadows", "PointLight"]
+__all__ = ["incident", "light_matrix", "PointLight"]

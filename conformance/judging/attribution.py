@@ -68,14 +68,13 @@ from conformance.judging import metrics
 from oracle import camera as cam
 from oracle import texture as tx
 from oracle.interpolate import perspective_correct, perspective_correct_derivatives
-from oracle.lighting import Shadows, incident
-from oracle.pipeline import clip_planes, detail_normal, reflection, screen_barycentric
+from oracle.lighting import incident
+from oracle.pipeline import Shadows, TextureSampler, clip_planes, detail_normal, reflection, screen_barycentric
 from oracle.raster import parse_samples
 from oracle.scene import DirectionalLight, Frame, Scene, Texture
 from oracle.shading import ambient, diffuse, n_dot_half, specular
 from oracle.shadow import ray_triangle_hits
 from oracle.surface import ambient_with_occlusion, marble, wood
-from oracle.texturing import TextureSampler
 from oracle.transform import normal_matrix
 
 STAGES = ("coverage", "geometry", "depth", "interpolation", "texture", "shading", "shadow", "unattributed")

@@ -38,7 +38,7 @@ For a pixel of a textured surface (oracle ``Frame.aovs["uv"]``, ``["duv"]``):
    holds all its channels (dEQP likewise accepts a result any one admissible lookup
    explains, not a per-channel mix of different lookups).
 4. Color interval: the texture enters the oracle's shading linearly (unlit ``color *
-   tex``, Blinn-Phong ``k_d * tex``: :func:`oracle.pipeline._shade_mesh`), so per pixel
+   tex``, Blinn-Phong ``k_d * tex``: :func:`oracle.pipeline.shading.shade_mesh`), so per pixel
    ``color = A + B tex`` with ``A``, ``B >= 0`` from two oracle renders with the texture
    replaced by constant 0 and 1; the band is ``A + B [tex_lo, tex_hi]``, widened by
    ``color_abs + color_rel |value|``.

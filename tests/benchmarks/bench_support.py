@@ -29,8 +29,8 @@ def raster_inputs(scene: Scene):
     """What the pipeline's raster stage receives: snapped and exact window triangles,
     window depth, fixed-point sample offsets (oracle.pipeline.render, steps 1-3)."""
     view, proj = scene.camera.view(), scene.camera.projection(scene.aspect)
-    _, clips = pipeline._setup(scene, view, proj)
-    prims = pipeline._clip(scene, clips, [])
+    _, clips = pipeline.setup(scene, view, proj)
+    prims = pipeline.clip(scene, clips, [])
     w = prims.clip[..., 3]
     ndc = prims.clip[..., :3] / w[..., None]
     vp = cam.viewport(scene.width, scene.height)

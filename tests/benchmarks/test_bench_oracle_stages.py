@@ -39,7 +39,7 @@ def test_shading_blinn_phong(benchmark, dtype):
     mat = scene.meshes[0].material
     benchmark.group = "stage: shading"
     benchmark.extra_info["fragments"] = len(pos)
-    out = bench(benchmark, pipeline._shade_blinn_phong, scene, mat, pos, n)
+    out = bench(benchmark, pipeline.blinn_phong, scene, mat, pos, n)
     assert out.shape == pos.shape
 
 

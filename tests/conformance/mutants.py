@@ -1,10 +1,11 @@
 """Mutant renderers: the oracle with ONE deliberate bug each, to measure the suite itself.
 
-A conformance suite is only as good as the bugs it catches. Each class here is the
-oracle (:func:`oracle.pipeline.render`) with one classic bug put in, by patching the one
-oracle function that bug lives in for the duration of ``render()`` (and restoring it
-after), or by rebuilding the part of the scene the bug is in (the Rodrigues sign, the
-CSG union, per-face normals). ``tests/conformance/test_mutants.py`` runs them through
+A conformance suite is only as good as the bugs it catches. Most classes here are the
+oracle (:func:`oracle.pipeline.render`) with one named variant of one stage's formula
+(:class:`VariantMutant`: ``render(scene, variant={slot: name})``, docs/PIPELINE.md); the
+bugs that live before the pipeline (the Rodrigues sign and the CSG union in scene
+loading, a transposed view matrix) rebuild the scene or patch the one oracle function
+for the duration of ``render()``. ``tests/conformance/test_mutants.py`` runs them through
 :func:`conformance.runner.run` on the canonical scenes that should catch them, asserts
 the verdict ``fail`` and that :func:`conformance.judging.attribution.attribute` names the stage
 the bug is in, and prints the suite's detection rate.
@@ -94,6 +95,16 @@ class Mutant(Renderer):
             return oracle_render(self.scene_for(scene))
 
 
+class VariantMutant(Mutant):
+    """The oracle rendered with one named variant of one pipeline stage
+    (:mod:`oracle.pipeline.variants`): ``variant`` maps the slot to the variant's name."""
+
+    variant: ClassVar[dict[str, str]] = {}
+
+    def render(self, scene: Scene) -> Frame:
+        return oracle_render(scene, variant=self.variant)
+
+
 class Clean(Mutant):
     """No bug at all: the control (must pass every scene the mutants are run on)."""
 
@@ -101,55 +112,31 @@ class Clean(Mutant):
 
 
 # ------------------------------------------------------------------------------ coverage
-class PixelCorner(Mutant):
+class PixelCorner(VariantMutant):
     """Samples at the pixel's lower-left corner (x, y) instead of its center (x+1/2, y+1/2)."""
 
     bug = "samples at the pixel corner instead of the pixel center"
     stage = "coverage"
-    catches = ("triangle_coverage",)
-
-    def patch(self, scene):
-        import oracle.pipeline as pl
-
-        orig = pl.sample_offsets
-        return patched(pl, "sample_offsets", lambda samples="point": orig(samples) - 0.5)
+    catches = ('triangle_coverage',)
+    variant = {"raster.sample_positions": "corner"}
 
 
-class NoTopLeftRule(Mutant):
+class NoTopLeftRule(VariantMutant):
     """Edges inclusive: a sample exactly on an edge belongs to every triangle sharing it."""
 
     bug = "no top-left fill rule (edges inclusive)"
     stage = "coverage"
-    catches = ("transform_composition_2d", "siemens_star_point")
-
-    def patch(self, scene):
-        import oracle.pipeline as pl
-
-        orig = pl.rasterize_batch
-
-        def inclusive(v, width, height, offsets_fixed, bits=8, top_left=True, **kw):
-            return orig(v, width, height, offsets_fixed, bits, top_left=False, **kw)
-
-        return patched(pl, "rasterize_batch", inclusive)
+    catches = ('transform_composition_2d', 'siemens_star_point')
+    variant = {"raster.fill_rule": "inclusive"}
 
 
-class MsaaAtCenter(Mutant):
+class MsaaAtCenter(VariantMutant):
     """MSAA with every sample at the pixel center (no sample pattern: no antialiasing)."""
 
     bug = "MSAA samples all at the pixel center instead of the standard pattern"
     stage = "coverage"
-    catches = ("jaggies_msaa4",)
-
-    def patch(self, scene):
-        import oracle.pipeline as pl
-
-        orig = pl.sample_offsets
-
-        def centered(samples="point"):
-            o = orig(samples)
-            return np.full_like(o, 0.5) if samples.startswith("msaa") else o
-
-        return patched(pl, "sample_offsets", centered)
+    catches = ('jaggies_msaa4',)
+    variant = {"raster.sample_positions": "center"}
 
 
 # ------------------------------------------------------------------------------ geometry
@@ -211,258 +198,131 @@ class SdfUnionMax(Mutant):
         return dataclasses.replace(scene, meshes=buggy.meshes)
 
 
-class NoNearClip(Mutant):
+class NoNearClip(VariantMutant):
     """Triangles crossing the near plane are dropped instead of clipped."""
 
     bug = "triangles crossing the near plane dropped instead of clipped"
     stage = "geometry"
-    catches = ("near_plane_crossing",)
-
-    def patch(self, scene):
-        import oracle.camera as cam
-
-        return patched(cam, "clip_triangle", lambda tri, planes=None, *a, **k: [])
+    catches = ('near_plane_crossing',)
+    variant = {"clipping.triangle": "drop"}
 
 
 # --------------------------------------------------------------------------------- depth
-class DepthGreater(Mutant):
+class DepthGreater(VariantMutant):
     """Depth test GREATER instead of LESS: the farthest surface wins."""
 
     bug = "inverted depth test (GREATER instead of LESS)"
     stage = "depth"
-    catches = ("zbuffer_interpenetrating", "cube_depth")
-
-    def patch(self, scene):
-        import oracle.pipeline as pl
-
-        orig = pl.zbuffer
-
-        def greater(fixed, screen, depth, w_px, h_px, offs, bits):
-            zb, prim = orig(fixed, screen, 1.0 - depth, w_px, h_px, offs, bits)  # keeps the largest depth
-            return np.where(np.isfinite(zb), 1.0 - zb, np.inf), prim
-
-        return patched(pl, "zbuffer", greater)
+    catches = ('zbuffer_interpenetrating', 'cube_depth')
+    variant = {"depth.test": "greater"}
 
 
 # ------------------------------------------------------------------------- interpolation
-class AffineInterpolation(Mutant):
+class AffineInterpolation(VariantMutant):
     """Attributes interpolated affinely in screen space instead of perspective-correctly
     (the divide by w skipped: the same as w = 1 at every vertex). Depth stays the
     z-buffer's, which this bug does not touch."""
 
     bug = "affine (screen-space) attribute interpolation instead of perspective-correct"
     stage = "interpolation"
-    catches = ("perspective_correct_colors", "texture_perspective_correct")
-
-    def render(self, scene):
-        import oracle.pipeline as pl
-
-        pc, pcd = pl.perspective_correct, pl.perspective_correct_derivatives
-        with patched(pl, "perspective_correct", lambda bary, w: pc(bary, np.ones_like(w))), \
-                patched(pl, "perspective_correct_derivatives",
-                        lambda bary, tri, w, values: pcd(bary, tri, np.ones_like(w), values)):
-            frame = oracle_render(scene)
-        frame.depth = oracle_render(scene).depth  # eye depth from the z-buffer, unaffected
-        return frame
+    catches = ('perspective_correct_colors', 'texture_perspective_correct')
+    variant = {"interpolation.perspective": "affine"}
 
 
 # ------------------------------------------------------------------------------- shading
-class PhongReflection(Mutant):
+class PhongReflection(VariantMutant):
     """Phong's (r . v)^p instead of Blinn-Phong's (n . h)^p for the specular lobe."""
 
     bug = "reflection vector instead of half vector (Phong instead of Blinn-Phong)"
     stage = "shading"
-    catches = ("sphere_blinn_phong", "blinn_phong_specular_exponents")
-
-    def patch(self, scene):
-        import oracle.pipeline as pl
-
-        def r_dot_v(n, v, l):
-            n, v, l = (np.asarray(x, dtype=np.float64) for x in (n, v, l))
-            r = 2.0 * np.sum(n * l, axis=-1, keepdims=True) * n - l
-            return np.sum(r * v, axis=-1)
-
-        return patched(pl, "n_dot_half", r_dot_v)
+    catches = ('sphere_blinn_phong', 'blinn_phong_specular_exponents')
+    variant = {"shading.specular": "phong"}
 
 
-class NoFalloff(Mutant):
+class NoFalloff(VariantMutant):
     """Point and spot lights deliver I instead of I / r^2."""
 
     bug = "missing 1/r^2 falloff"
     stage = "shading"
-    catches = ("light_falloff",)
-
-    def patch(self, scene):
-        import oracle.pipeline as pl
-        from oracle.scene import DirectionalLight
-
-        orig = pl.incident
-
-        def incident(light, x):
-            l, e = orig(light, x)
-            if isinstance(light, DirectionalLight):
-                return l, e
-            to_l = light.position - x
-            return l, e * np.sum(to_l * to_l, axis=-1)[..., None]
-
-        return patched(pl, "incident", incident)
+    catches = ('light_falloff',)
+    variant = {"lights.incident": "falloff:0"}
 
 
-class FlatNormals(Mutant):
+class FlatNormals(VariantMutant):
     """Per-pixel lighting with the face's geometric normal instead of the interpolated
-    vertex normals (each triangle gets its own three vertices carrying its face normal:
-    the same triangles, in the same order, so coverage is untouched)."""
+    vertex normals (coverage is untouched)."""
 
     bug = "face normals instead of interpolated vertex normals"
     stage = "shading"
-    catches = ("shading_phong",)
-
-    def scene_for(self, scene):
-        from oracle.shading import face_normals
-
-        meshes = []
-        for m in scene.meshes:
-            if not (m.material.kind == "blinn_phong" and m.material.shading == "phong"):
-                meshes.append(m)
-                continue
-            fn = face_normals(m.positions, m.indices, normalized=False)
-            ln = np.linalg.norm(fn, axis=1, keepdims=True)
-            fn = np.where(ln > 0, fn / np.where(ln > 0, ln, 1.0), [0.0, 0.0, 1.0])  # degenerate faces: any unit
-            idx = np.arange(3 * len(m.indices)).reshape(-1, 3)
-            flat = m.indices.ravel()
-            meshes.append(dataclasses.replace(
-                m, positions=m.positions[flat], indices=idx, normals=np.repeat(fn, 3, axis=0),
-                colors=None if m.colors is None else m.colors[flat], uvs=None if m.uvs is None else m.uvs[flat]))
-        return dataclasses.replace(scene, meshes=tuple(meshes))
+    catches = ('shading_phong',)
+    variant = {"shading.normals": "face"}
 
 
-class NoSpecularGate(Mutant):
+class NoSpecularGate(VariantMutant):
     """The specular term is not gated by n . l > 0 even where a material asks for it."""
 
     bug = "specular_gate ignored (specular light on surfaces facing away from the light)"
     stage = "shading"
-    catches = ("blinn_phong_specular_gate",)
-
-    def scene_for(self, scene):
-        meshes = tuple(dataclasses.replace(m, material=dataclasses.replace(m.material, specular_gate=False))
-                       for m in scene.meshes)
-        return dataclasses.replace(scene, meshes=meshes)
+    catches = ('blinn_phong_specular_gate',)
+    variant = {"shading.gate": "off"}
 
 
 # ------------------------------------------------------------------------------- texture
-class LodBiasPlusOne(Mutant):
+class LodBiasPlusOne(VariantMutant):
     """The level of detail one too coarse (lambda + 1: a factor-2 error in rho)."""
 
     bug = "mip level of detail off by one (lambda + 1)"
     stage = "texture"
     # zone_plate_trilinear would not do: its footprints are axis-aligned and isotropic, where
     # GL 4.6 8.14.1 allows rho up to m_u + m_v = 2 rho, so lambda + 1 is admissible there
-    catches = ("texture_minification_trilinear", "texture_grazing")
-
-    def patch(self, scene):
-        import oracle.texture as tx
-
-        orig = tx.mip_level
-
-        def biased(dudx, dvdx, dudy, dvdy, bias=0.0, lod_min=-np.inf, lod_max=np.inf):
-            return orig(dudx, dvdx, dudy, dvdy, bias + 1.0, lod_min, lod_max)
-
-        return patched(tx, "mip_level", biased)
+    catches = ('texture_minification_trilinear', 'texture_grazing')
+    variant = {"texturing.lod": "bias:1"}
 
 
-class NoMipmaps(Mutant):
+class NoMipmaps(VariantMutant):
     """Mipmapped min filters sampled on level 0 only (min filter LINEAR / NEAREST)."""
 
     bug = "no mipmaps (minification samples the base level)"
     stage = "texture"
-    catches = ("texture_minification_trilinear", "zone_plate_trilinear")
-
-    def patch(self, scene):
-        import oracle.texturing as tt
-
-        orig = tt.TextureSampler.sample
-
-        def sample(self, tex, uv, duv_dx, duv_dy):
-            if tex.mipmapped:
-                base = "nearest" if tex.min_filter.startswith("nearest") else "linear"
-                tex = dataclasses.replace(tex, min_filter=base)
-            return orig(self, tex, uv, duv_dx, duv_dy)
-
-        return patched(tt.TextureSampler, "sample", sample)
+    catches = ('texture_minification_trilinear', 'zone_plate_trilinear')
+    variant = {"texturing.mip_filter": "none"}
 
 
-class TextureVFlip(Mutant):
+class TextureVFlip(VariantMutant):
     """Texture origin at the top-left (v not flipped): uv (0, 0) reads the image's top row."""
 
     bug = "texture v axis flipped (origin at the top-left instead of the bottom-left)"
     stage = "texture"
-    catches = ("texture_magnification_nearest",)
-
-    def patch(self, scene):
-        import oracle.texturing as tt
-
-        orig = tt.TextureSampler.sample
-
-        def sample(self, tex, uv, duv_dx, duv_dy):
-            flip = np.array([1.0, -1.0])
-            return orig(self, tex, uv * flip + np.array([0.0, 1.0]), duv_dx * flip, duv_dy * flip)
-
-        return patched(tt.TextureSampler, "sample", sample)
+    catches = ('texture_magnification_nearest',)
+    variant = {"texturing.coords": "v_flip"}
 
 
-class NearestMagnification(Mutant):
+class NearestMagnification(VariantMutant):
     """Magnification always NEAREST, whatever the texture's mag filter."""
 
     bug = "magnification filter NEAREST instead of the texture's LINEAR"
     stage = "texture"
-    catches = ("texture_magnification_bilinear",)
-
-    def patch(self, scene):
-        import oracle.texturing as tt
-
-        orig = tt.TextureSampler.sample
-
-        def sample(self, tex, uv, duv_dx, duv_dy):
-            return orig(self, dataclasses.replace(tex, mag_filter="nearest"), uv, duv_dx, duv_dy)
-
-        return patched(tt.TextureSampler, "sample", sample)
+    catches = ('texture_magnification_bilinear',)
+    variant = {"texturing.mag_filter": "nearest"}
 
 
-class ClampWrap(Mutant):
+class ClampWrap(VariantMutant):
     """Every texture wrapped CLAMP_TO_EDGE, whatever its wrap mode."""
 
     bug = "wrap mode clamp_to_edge instead of the texture's repeat"
     stage = "texture"
-    catches = ("texture_tiling",)
-
-    def patch(self, scene):
-        import oracle.texturing as tt
-
-        orig = tt.TextureSampler.sample
-
-        def sample(self, tex, uv, duv_dx, duv_dy):
-            return orig(self, dataclasses.replace(tex, wrap="clamp_to_edge"), uv, duv_dx, duv_dy)
-
-        return patched(tt.TextureSampler, "sample", sample)
+    catches = ('texture_tiling',)
+    variant = {"texturing.wrap": "clamp_to_edge"}
 
 
 # -------------------------------------------------------------------------------- shadow
-class ShadowNoBias(Mutant):
+class ShadowNoBias(VariantMutant):
     """Shadow-map comparison without the depth bias (constant and slope both 0): acne."""
 
     bug = "shadow map compared without bias"
     stage = "shadow"
-    catches = ("shadow_directional_map",)
-
-    def patch(self, scene):
-        import oracle.shadow as sh
-
-        orig = sh.shadow_map_visibility
-
-        def unbiased(points, light_vp, mp, slope_map=None, constant_bias=0.0, slope_bias=0.0, *a, **k):
-            return orig(points, light_vp, mp, slope_map, 0.0, 0.0, *a, **k)
-
-        return patched(sh, "shadow_map_visibility", unbiased)
+    catches = ('shadow_directional_map',)
+    variant = {"shadows.bias": "none"}
 
 
 #: Every mutant, in pipeline order (Clean, the control, is not one).

@@ -255,7 +255,7 @@ def test_cube_reflection_ssim_bound_is_the_worst_case() -> None:
     tie = rel_gap <= 16 * EPS
     assert np.sort(rel_gap[~tie])[0] > 100 * 16 * EPS  # the count does not hinge on the tolerance
 
-    # the golden is Blinn-Phong plus reflectivity times the lookup (oracle.pipeline._shade_mesh)
+    # the golden is Blinn-Phong plus reflectivity times the lookup (oracle.pipeline.shading.shade_mesh)
     plain = dataclasses.replace(mesh, material=dataclasses.replace(mat, environment=None))
     base = render(dataclasses.replace(sc, meshes=(plain,))).color[cov].astype(np.float64)
     g = golden.color[cov].astype(np.float64)

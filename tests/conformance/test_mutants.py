@@ -165,8 +165,8 @@ def test_mutants_restore_what_they_patch():
         if cls.catches:
             cls().render(load_scene(cls.catches[0]).scene)
     np.testing.assert_array_equal(render(sf.scene).color, before)
-    import oracle.pipeline as pl
-    import oracle.texturing as tt
+    import oracle.camera as cam
+    import oracle.pipeline.shading as ps
 
-    assert pl.n_dot_half.__module__ == "oracle.shading"
-    assert tt.TextureSampler.sample.__qualname__ == "TextureSampler.sample"
+    assert ps.n_dot_half.__module__ == "oracle.shading"
+    assert cam.look_at.__module__ == "oracle.camera" and cam.look_at.__name__ == "look_at"

@@ -23,7 +23,6 @@ import pytest
 from skimage.metrics import structural_similarity
 from strict import require  # tests/strict.py (tests/ has no __init__.py)
 
-import oracle.pipeline
 import oracle.texture as oracle_tx
 from conformance.renderers import pyrender as prr
 from conformance.renderers.pyrender import PyrenderRenderer
@@ -294,12 +293,7 @@ def test_rgb_cube_vertex_color_depth(pyr, avail):
     e = color_err(f, o)
     assert e.max() < 1e-3
     # the oracle with affine interpolation: what a renderer without 1/w would give
-    mp = pytest.MonkeyPatch()
-    mp.setattr(oracle.pipeline, "perspective_correct", lambda lam, w: lam)
-    try:
-        affine = oracle_render(scene)
-    finally:
-        mp.undo()
+    affine = oracle_render(scene, variant={"interpolation.perspective": "affine"})
     e_affine = color_err(f, affine)[both_covered(f, affine)]
     print(f"\naffine interpolation would differ by up to {e_affine.max():.3g}")
     assert e_affine.max() > 20 * e.max()
@@ -426,7 +420,7 @@ def test_texture_wrap_modes_and_orientation(pyr, avail, wrap):
 
 @pytest.mark.parametrize("shading", ["phong", "flat"])
 def test_texture_multiplies_kd(pyr, avail, shading):
-    """Blinn-Phong with a texture as k_d (seed; oracle.pipeline._shade_mesh), point-lit,
+    """Blinn-Phong with a texture as k_d (seed; oracle.pipeline.shading.shade_mesh), point-lit,
     NEAREST filtering (LOD-independent): Phong per pixel, flat at the face centroid with
     k_d per fragment. Measured max 1.8e-7 (phong), 1.2e-7 (flat)."""
     require(*avail)

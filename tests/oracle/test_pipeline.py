@@ -192,7 +192,8 @@ def test_analytic_sampling_is_the_exact_area_average():
 
 
 def test_batched_sample_depth_is_bit_identical_to_the_literal_form():
-    from oracle.pipeline import _sample_depth, _sample_depth_batch
+    from oracle.pipeline import sample_depth as _sample_depth
+    from oracle.pipeline import sample_depth_batch as _sample_depth_batch
 
     rng = np.random.default_rng(11)
     screen = rng.uniform(-50, 600, size=(40, 3, 2))

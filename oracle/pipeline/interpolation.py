@@ -1,0 +1,115 @@
+"""Interpolation: where surfaces are evaluated, and with which weights.
+
+A visibility buffer is shaded once per (pixel, triangle) for MSAA, at the pixel center
+(OpenGL 4.6 section 14.3.1: one fragment shader run per pixel per primitive), or once
+per sample for point and ordered-grid sampling. Attributes are interpolated
+perspective-correctly (OpenGL 4.6 equation 14.9, :func:`oracle.interpolate.perspective_correct`)
+from the screen-space barycentrics of the evaluation point on its raster triangle;
+texture coordinates come with their exact screen derivatives
+(:func:`oracle.interpolate.perspective_correct_derivatives`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from oracle.interpolate import perspective_correct, perspective_correct_derivatives
+from oracle.pipeline.rasterization import screen_barycentric
+from oracle.pipeline.records import Fragments, Primitives, Raster, SurfacePoints
+from oracle.pipeline.variants import Variants, register
+from oracle.raster import parse_samples
+from oracle.scene import Mesh, Scene
+
+Weights = tuple[NDArray, NDArray, NDArray]
+
+
+@register("interpolation.perspective")
+def perspective_textbook(lam: NDArray, tri: NDArray, w: NDArray) -> Weights:
+    """Perspective-correct: the screen barycentrics ``lam``, the raster triangle ``tri`` and
+    its clip ``w``, as equation 14.9 takes them (``f = sum(l_i f_i / w_i) / sum(l_i / w_i)``)."""
+    return lam, tri, w
+
+
+@register("interpolation.perspective", "affine")
+def perspective_affine(lam: NDArray, tri: NDArray, w: NDArray) -> Weights:
+    """Affine (screen-space linear) interpolation: the divide by w skipped (w = 1 at every vertex)."""
+    return lam, tri, np.ones_like(w)
+
+
+@register("interpolation.perspective", "divide_by_w")
+def perspective_times_w(lam: NDArray, tri: NDArray, w: NDArray) -> Weights:
+    """Perspective correction with w instead of 1/w: weights ``l_i w_i / sum(l_j w_j)`` (the
+    reciprocal forgotten), which pulls attributes toward the far vertex instead of the near one."""
+    return lam, tri, 1.0 / w
+
+
+@register("interpolation.perspective", "permuted")
+def perspective_permuted(lam: NDArray, tri: NDArray, w: NDArray) -> Weights:
+    """Barycentric weights applied to the wrong vertices, cycled: vertex i gets the weight
+    of vertex i + 1 (a mixed-up vertex order between the weights and the attributes)."""
+    p = [1, 2, 0]
+    return lam[:, p], tri[:, p], w[:, p]
+
+
+def surface_points(scene: Scene, raster: Raster, prims: Primitives, offs: NDArray,
+                   variants: Variants) -> SurfacePoints:
+    """The shading evaluations of the covered samples (see the module docstring)."""
+    w_px, h_px = scene.width, scene.height
+    kind, _ = parse_samples(scene.samples)
+    n_s = len(offs)
+    bits = scene.subpixel_bits
+    rr, cc, ss = np.nonzero(raster.prim >= 0)
+    pid = raster.prim[rr, cc, ss]
+    one = 1 << bits
+    n_t = len(raster.fixed)
+    if kind == "msaa" and n_s > 1:
+        # one shading evaluation per (pixel, primitive), at the pixel center
+        key = (rr * w_px + cc) * n_t + pid
+        uniq, inv = np.unique(key, return_inverse=True)
+        u_pid = uniq % n_t
+        u_pix = uniq // n_t
+        ex = (u_pix % w_px) * one + one // 2
+        ey = (h_px - 1 - u_pix // w_px) * one + one // 2
+    else:
+        inv = np.arange(len(pid))
+        u_pid = pid
+        ex = cc * one + offs[ss, 0]
+        ey = (h_px - 1 - rr) * one + offs[ss, 1]
+    xy = np.stack([ex, ey], axis=-1) / float(one)
+    tri_xy = raster.screen[u_pid]  # (n, 3, 2) exact window positions
+    w = raster.w[u_pid]
+    lam = screen_barycentric(xy, tri_xy)
+    lam_v, _, w_v = _weights(variants, lam, tri_xy, w)
+    beta = perspective_correct(lam_v, w_v)
+    b_src = np.einsum("nk,nki->ni", beta, prims.weights[u_pid])
+    b_depth = b_src
+    if not variants.is_textbook("interpolation.perspective"):  # depth comes from the z-buffer, untouched
+        b_depth = np.einsum("nk,nki->ni", perspective_correct(lam, w), prims.weights[u_pid])
+    return SurfacePoints(rr, cc, ss, inv, u_pid, xy, lam, b_src, b_depth)
+
+
+def _weights(variants: Variants, lam: NDArray, tri: NDArray, w: NDArray) -> Weights:
+    if variants.is_textbook("interpolation.perspective"):
+        return lam, tri, w
+    return variants.fn("interpolation.perspective")(lam, tri, w)
+
+
+def fragments(pts: SurfacePoints, raster: Raster, prims: Primitives, sel, variants: Variants) -> Fragments:
+    """One mesh's evaluations ``sel`` as :class:`Fragments` (raster data after the variant)."""
+    pid = pts.pid[sel]
+    lam, tri, w = _weights(variants, pts.lam[sel], raster.screen[pid], raster.w[pid])
+    return Fragments(prims.face[pid], pts.bary[sel], lam, tri, w, prims.weights[pid])
+
+
+def texture_coords(mesh: Mesh, fr: Fragments) -> None:
+    """Perspective-correct (u, v) at each evaluation and its exact screen derivatives."""
+    uv_src = mesh.uvs[mesh.indices[fr.face]]  # (n, 3, 2)
+    uv_raster = np.einsum("nki,nij->nkj", fr.weights, uv_src)
+    fr.uv, ddx, ddy = perspective_correct_derivatives(fr.lam, fr.tri_xy, fr.w, uv_raster)
+    fr.duv = np.concatenate([ddx, ddy], axis=1)
+
+
+def interpolate(fr: Fragments, mesh: Mesh, attr: NDArray) -> NDArray:
+    """A per-vertex attribute (N, k) at the fragments, with their weights."""
+    return np.einsum("ni,nik->nk", fr.bary, attr[mesh.indices[fr.face]])
