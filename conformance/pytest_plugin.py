@@ -159,6 +159,8 @@ class GfxSession:
         if w is None:
             w = self.workers[spec] = runner.Worker(spec)
             w.start()
+            if w.conventions_error:  # a bad declaration is a usage error, as for conformance run
+                pytest.exit(f"gfx-oracle: {w.conventions_error}", returncode=2)
             self.infos[spec] = runner.worker_info(w)
             (self.partial / f"{self.worker_id}.renderers.json").write_text(json.dumps(self.infos, indent=1))
         return w

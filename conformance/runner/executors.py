@@ -10,6 +10,7 @@ import threading
 from concurrent.futures import Executor, as_completed
 from pathlib import Path
 
+from conformance.judging.conventions import ConventionsError
 from conformance.runner.loop import render_and_judge, safe_name, worker_info
 from conformance.runner.record import Result
 from conformance.runner.worker import Worker
@@ -56,6 +57,10 @@ def remote_pair(spec: str, sf: SceneFile, ref: tuple[Frame, str], timeout: float
     if mp.current_process().daemon:
         raise RuntimeError(DAEMON_HINT)
     w = _checkout(spec)
+    if w.conventions_error:
+        with _POOL_LOCK:
+            _POOL.setdefault(spec, []).append(w)
+        raise ConventionsError(w.conventions_error)
     try:
         with tempfile.TemporaryDirectory(prefix="gfx-oracle-pair-") as d:
             res = render_and_judge(w, spec, sf, ref, Path(d), timeout)
@@ -74,6 +79,10 @@ def run_on_executor(executor: Executor, todo: list, refs: dict, out: Path, timeo
         sf, spec = futures[fut]
         try:
             res, data, info = fut.result()
+        except ConventionsError:  # a renderer's declaration is invalid: a usage error, stop
+            for f in futures:
+                f.cancel()
+            raise
         except Exception as e:  # noqa: BLE001 - the task itself failed (a lost executor worker, say)
             res, data, info = Result(scene=sf.name, renderer=spec, verdict="error", reference=refs[sf.name][1],
                                      message=f"executor task failed: {type(e).__name__}: {e}"), None, None

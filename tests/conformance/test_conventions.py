@@ -8,7 +8,10 @@ independent float32 GL-convention rasterizer (``gl_candidate.GLWindowRaster``).
 """
 
 import json
+import os
+import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,7 +22,7 @@ from gl_candidate import (
     Unorm8Undeclared,
 )
 
-from conformance import cli
+from conformance import cli, report
 from conformance.judging import conventions as C
 from conformance.judging import precision as P
 from conformance.judging.judge import judge, reference, reference_for
@@ -102,6 +105,23 @@ def test_a_command_handshake_declares_conventions_and_a_bad_value_exits_2(tmp_pa
                    "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert rc == 2 and "conventions.color_format = 'rgb565'" in err and "'unorm8'" in err
+
+
+def test_a_bad_declaration_stops_an_executor_run_and_the_pytest_plugin(tmp_path):
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(1) as ex, pytest.raises(C.ConventionsError, match="orign"):
+        run([load_scene("triangle_coverage")], ["gl_candidate:BadKey"], tmp_path / "ex", executor=ex)
+    proj = tmp_path / "proj"
+    proj.mkdir()
+    (proj / "pytest.ini").write_text("[pytest]\n")
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTEST_", "GFX_ORACLE_"))}
+    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).parent), env.get("PYTHONPATH", "")])
+    p = subprocess.run([sys.executable, "-m", "pytest", "-p", "conformance.pytest_plugin", "-p", "no:cacheprovider",
+                        "--gfx-renderer=gl_candidate:BadKey", "--gfx-scene=triangle_coverage"],
+                       cwd=proj, env=env, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 2, p.stdout[-2000:] + p.stderr[-2000:]
+    assert "unknown conventions key 'orign'" in p.stdout + p.stderr
 
 
 # --------------------------------------------------------------------------- origin
@@ -205,6 +225,11 @@ def test_a_gl_convention_renderer_passes_coverage_without_flipping(tmp_path):
     gl, undeclared = specs
     assert meta["renderers"][gl]["conventions"]["origin"] == "bottom-left"
     assert meta["renderers"][undeclared]["conventions"]["declared"] == []
+    assert json.loads((tmp_path / "run.json").read_text())["renderers"][gl]["conventions"]["origin"] == "bottom-left"
+    report.build(tmp_path)
+    html = (tmp_path / "index.html").read_text()
+    assert "origin bottom-left, sample positions declared for 4 samples" in html
+    assert "defaults, nothing declared" in html
     assert res[("sphere_msaa4", gl)].verdict == "n/a"  # no Blinn-Phong; it has no coverage check either
     for sf in scenes:
         if sf.name == "sphere_msaa4":
