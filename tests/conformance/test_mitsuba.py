@@ -1096,8 +1096,9 @@ def test_msaa_shades_each_primitive_once_at_the_pixel_center(available: MitsubaR
                                   "sphere_msaa4", "slivers_msaa4"])
 def test_antialiased_scenes_match_the_oracle(available: MitsubaRenderer, name: str) -> None:
     """The oracle's MSAA/SSAA scenes (another implementation of the same rules). Measured:
-    jaggies msaa4/ssaa4 exact; zbuffer_interpenetrating_msaa4 max 6e-8, depth rel 1e-7 (depth
-    of the nearest sample's primitive at the pixel center; per-sample depth was 2e-3 off);
+    jaggies msaa4/ssaa4 exact; zbuffer_interpenetrating_msaa4 p99 0, 2 px off by one sample
+    (0.225), depth rel 1e-7 (depth of the nearest sample's primitive at the pixel center;
+    per-sample depth was 2e-3 off);
     sphere_msaa4 p99 3e-7, 8 px > 1e-4 (max 0.087); slivers_msaa4 2 px off by one sample
     (0.25). The pixels that differ are the oracle's vertex snapping to 1/256 px (a ray tracer
     intersects the exact triangle): against the oracle with 16 subpixel bits all of them
