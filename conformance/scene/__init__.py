@@ -425,9 +425,10 @@ def _implicit_mesh(m: dict[str, Any], v: _Validator, path: str):
     if too_much:
         raise v.fail(f"{path}.resolution", too_much)
     b = np.array(m["bounds"], dtype=np.float64)
-    if b.shape != (2, 3) or np.any(b[1] <= b[0]):
+    if b.shape != (2, 3) or np.any(b[1] <= b[0]) or np.any(np.abs(b) > COORD_MAX):
         raise v.fail(f"{path}.bounds",
-                     f"expected [[xmin, ymin, zmin], [xmax, ymax, zmax]] with min < max, got {m['bounds']}")
+                     f"expected [[xmin, ymin, zmin], [xmax, ymax, zmax]] with min < max, within +-1e12, "
+                     f"got {m['bounds']}")
     try:
         pos, idx, normals = marching_cubes(field_fn, b, m["resolution"])
     except (ValueError, RuntimeError) as e:
@@ -553,10 +554,12 @@ def _mesh(m: dict[str, Any], materials: dict[str, osc.Material], texs: dict[str,
             if k == "colors":
                 colors = a
             else:
-                short = np.nonzero(np.sqrt(np.sum(a * a, axis=1)) < 1e-12)[0]
-                if len(short):
-                    raise v.fail(f"{path}.normals[{short[0]}]", f"a normal must have a length >= 1e-12 (it is "
-                                                                f"normalized), got {a[short[0]].tolist()}")
+                with np.errstate(over="ignore"):  # 1e300 squared is inf: refused below
+                    length = np.sqrt(np.sum(a * a, axis=1))
+                bad = np.nonzero(~((length >= 1e-12) & (length <= COORD_MAX)))[0]
+                if len(bad):
+                    raise v.fail(f"{path}.normals[{bad[0]}]", f"a normal must have a length in [1e-12, 1e12] (it "
+                                                              f"is normalized), got {a[bad[0]].tolist()}")
                 normals = a
     if m["uvs"] is not None:
         uvs = np.array(m["uvs"], dtype=np.float64)

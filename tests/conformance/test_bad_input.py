@@ -128,7 +128,12 @@ CASES = {
                                + "[lights.shadow]\nextent = 1e-320\n", ["lights[0].shadow.extent", "must be >="]),
     "zero_length_normal": (LIT.replace("INTENSITY", "1").replace(
         "indices = [[0, 1, 2]]", "indices = [[0, 1, 2]]\nnormals = [[0, 0, 1], [0, 0, 0], [0, 0, 1]]"),
-        ["meshes[0].normals[1]", "length >= 1e-12", "[0.0, 0.0, 0.0]"]),
+        ["meshes[0].normals[1]", "length in [1e-12, 1e12]", "[0.0, 0.0, 0.0]"]),
+    "huge_normal": (LIT.replace("INTENSITY", "1").replace(
+        "indices = [[0, 1, 2]]", "indices = [[0, 1, 2]]\nnormals = [[0, 0, 1], [0, 0, 1e300], [0, 0, 1]]"),
+        ["meshes[0].normals[1]", "length in [1e-12, 1e12]"]),
+    "implicit_bounds_beyond_coordinates": (IMPLICIT.replace("EXPR", "sphere([0, 0, 0], 1)").replace(
+        "[[-1, -1, -1], [1, 1, 1]]", "[[-1e300, -1, -1], [1, 1, 1]]"), ["meshes[0].bounds", "within +-1e12"]),
     "light_on_the_surface": (LIT.replace("INTENSITY", "1").replace("[0, 0, 1]", "[0.25, 0.25, 0]"),
                              ["lights[0].position", "lies on mesh 'tri' (distance 0)"]),
     "eye_beyond_coordinate_range": (_edit("eye = [0, 0, 2]", "eye = [1e20, 0, 2]"),
