@@ -421,7 +421,7 @@ def _implicit_mesh(m: dict[str, Any], v: _Validator, path: str):
         field_fn = parse(m["implicit"], stats)
     except ExprError as e:
         raise v.fail(f"{path}.implicit", str(e)) from None
-    too_much = validate.implicit_problem(m["resolution"], stats["nodes"])
+    too_much = validate.implicit_problem(m["resolution"], stats["nodes"], stats["depth"])
     if too_much:
         raise v.fail(f"{path}.resolution", too_much)
     b = np.array(m["bounds"], dtype=np.float64)

@@ -69,9 +69,17 @@ AO_LOOKUP_BUDGET = 2**27
 #: so 2^28 is about 20 s (the canonical implicit scenes take at most 96^3 x 5 = 4.4 million).
 IMPLICIT_EVAL_BUDGET = 2**28
 
+#: Bytes per grid point of an ``implicit`` mesh: the grid and field (measured 80 for one
+#: shape, 112 for a 7-node expression 3 calls deep), plus 16 per level of nesting for the
+#: intermediate fields held while the deeper arguments are evaluated. resolution^3 x this
+#: must fit half the worker's memory.
+IMPLICIT_BYTES_PER_POINT = 80
+IMPLICIT_BYTES_PER_LEVEL = 16
+
 
 MEMORY_BASIS = "derived from the worker memory GFX_ORACLE_WORKER_MEMORY_GB = " \
     f"{WORKER_MEMORY_BYTES / 2**30:g} GiB"
+HALF_MEMORY_BASIS = f"half the worker memory GFX_ORACLE_WORKER_MEMORY_GB = {WORKER_MEMORY_BYTES / 2**30:g} GiB"
 TIME_BASIS = "a few seconds of loading at the measured rate"
 
 

@@ -73,6 +73,7 @@ class _Parser:
                 self.toks.append(("sym", m.group(3), m.start(3)))
         self.i = 0
         self.depth = 0
+        self.max_depth = 0
         self.nodes = 0
 
     def err(self, msg: str) -> ExprError:
@@ -91,6 +92,7 @@ class _Parser:
 
     def value(self):
         self.depth += 1
+        self.max_depth = max(self.max_depth, self.depth)
         try:
             if self.depth > MAX_DEPTH:
                 raise self.err(f"nested more than {MAX_DEPTH} deep (calls and lists; accepted depth: 1-{MAX_DEPTH})")
@@ -170,6 +172,7 @@ def parse(text: str, stats: dict[str, int] | None = None) -> Field:
         raise p.err("unexpected text after the expression")
     if stats is not None:
         stats["nodes"] = p.nodes
+        stats["depth"] = p.max_depth
     try:  # validate arguments now (e.g. a negative radius) rather than at meshing time
         f(np.zeros((1, 3)))
     except ValueError as e:

@@ -184,10 +184,18 @@ def texture_problems(d: dict[str, Any]) -> tuple[list[tuple[str, str]], int]:
     return out, used
 
 
-def implicit_problem(resolution: int, nodes: int) -> str:
-    """The evaluation budget of an implicit mesh ("" within it)."""
+def implicit_problem(resolution: int, nodes: int, depth: int) -> str:
+    """The evaluation and memory budgets of an implicit mesh ("" within them)."""
     n = resolution ** 3 * nodes
-    if n <= budgets.IMPLICIT_EVAL_BUDGET:
-        return ""
-    return budgets.over(f"resolution^3 x expression nodes = {resolution}^3 x {nodes}", n,
-                        budgets.IMPLICIT_EVAL_BUDGET, budgets.TIME_BASIS, "lower resolution or simplify the expression")
+    if n > budgets.IMPLICIT_EVAL_BUDGET:
+        return budgets.over(f"resolution^3 x expression nodes = {resolution}^3 x {nodes}", n,
+                            budgets.IMPLICIT_EVAL_BUDGET, budgets.TIME_BASIS,
+                            "lower resolution or simplify the expression")
+    per = budgets.IMPLICIT_BYTES_PER_POINT + budgets.IMPLICIT_BYTES_PER_LEVEL * depth
+    need = resolution ** 3 * per
+    if need > budgets.WORKER_MEMORY_BYTES // 2:
+        return budgets.over(f"meshing memory: resolution^3 x ({budgets.IMPLICIT_BYTES_PER_POINT} + "
+                            f"{budgets.IMPLICIT_BYTES_PER_LEVEL} x depth {depth}) bytes = {resolution}^3 x {per}",
+                            need, budgets.WORKER_MEMORY_BYTES // 2, budgets.HALF_MEMORY_BASIS,
+                            "lower resolution or nest the expression less")
+    return ""
