@@ -175,7 +175,7 @@ _CHECK = {
 
 SCHEMA: dict[str, F] = {
     "name": F("str", None,
-              doc="defaults to the file name; 1-100 letters, digits, `_`, `-`, `.` (no leading `.`, no `..`)"),
+              doc="defaults to the file name; 1-100 printable characters, no `/`, `\\`, `..`, no leading `.`"),
     "description": F("str", ""),
     "topic": F("str", required=True, doc="the seed section this scene exercises"),
     "requires": F("list[str]", [], doc="capabilities a renderer needs to draw the scene (see Capabilities)"),

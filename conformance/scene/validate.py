@@ -3,8 +3,8 @@
 * **Nesting**: :func:`toml_nesting` measures the deepest ``[`` / ``{`` nesting of TOML
   text (outside strings and comments) before it is parsed; tomllib is recursive, and a
   file nested a few thousand deep would raise RecursionError inside it.
-* **Names**: a scene name becomes a golden file name and a frames folder: it must be
-  :data:`NAME_RE`, so it can never hold a path separator or ``..``.
+* **Names**: a scene name becomes a golden file name and a frames folder: it can never
+  hold a path separator or ``..`` (:func:`name_problem`).
 * **Vocabularies**: ``requires`` against ``conformance.renderers.base.CAPABILITIES`` and
   check metrics against ``conformance.judging.metrics.CHECK_METRICS``, with a did-you-mean.
 * **Budgets** (:mod:`conformance.scene.budgets`): samples, texels, procedural texture
@@ -22,8 +22,8 @@ from conformance.scene import budgets, textures
 #: The schema needs at most 3 levels (a matrix in an array of tables); 32 leaves room.
 MAX_TOML_NESTING = 32
 
-#: A scene name: letters, digits, ``_``, ``-`` and ``.``, not starting with ``.``, <= 100.
-NAME_RE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,99}")
+#: Longest scene name (it names a golden file and a frames folder).
+MAX_NAME = 100
 
 _TOML_TOKENS = re.compile(r'#[^\n]*|"""(?:\\.|[^\\])*?"""|\'\'\'.*?\'\'\'|"(?:\\.|[^"\\\n])*"|\'[^\'\n]*\'|[\[\]{}]',
                           re.S)
@@ -93,11 +93,14 @@ def suggest(key: str, options) -> str:
 
 
 def name_problem(name: str) -> str:
-    """Why ``name`` cannot be a scene name ("" when it can)."""
-    if NAME_RE.fullmatch(name) and ".." not in name:
+    """Why ``name`` cannot be a scene name ("" when it can): it names the golden file and
+    the frames folder, so it holds no path separator, no ``..``, no control character, does
+    not start with ``.`` and has 1 to :data:`MAX_NAME` characters."""
+    if (0 < len(name) <= MAX_NAME and not name.startswith(".") and ".." not in name
+            and not any(c in name for c in "/\\") and all(c.isprintable() for c in name)):
         return ""
-    return (f"a scene name must be 1-100 letters, digits, '_', '-' or '.', not start with '.' and not "
-            f"contain '..' (it names the golden file and the frames folder), got {name!r}")
+    return (f"a scene name must have 1-{MAX_NAME} printable characters without '/', '\\' or '..' and not "
+            f"start with '.' (it names the golden file and the frames folder), got {name!r}")
 
 
 def vocabulary_problems(d: dict[str, Any]) -> list[tuple[str, str]]:

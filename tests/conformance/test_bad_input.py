@@ -176,6 +176,9 @@ CASES = {
     # a scene name becomes a golden file name and a frames folder
     "name_with_slash": (_edit('topic = "t"', 'topic = "t"\nname = "a/b"'), ["field 'name'", "got 'a/b'"]),
     "name_with_dotdot": (_edit('topic = "t"', 'topic = "t"\nname = "..x"'), ["field 'name'", "'..'"]),
+    "name_with_control_character": (_edit('topic = "t"', 'topic = "t"\nname = "a\\u0007b"'),
+                                    ["field 'name'", "printable characters", "'a\\x07b'"]),
+    "name_with_backslash": (_edit('topic = "t"', 'topic = "t"\nname = "a\\\\b"'), ["field 'name'", "without '/'", "got 'a"]),
 }
 
 
@@ -589,3 +592,11 @@ def test_implicit_memory_budget_is_resolution_cubed_times_bytes_per_point():
     msg = implicit_problem(256, 16, 16)
     assert "256^3 x 336 = 5,637,144,576 exceeds the budget of 4,294,967,296" in msg
     assert implicit_problem(256, 16, 8) == ""
+
+
+def test_scene_names_with_spaces_and_markup_are_valid():
+    # only path separators, '..', control characters and a leading '.' are refused
+    from conformance.scene import parse_scene
+
+    for name in ("x y", "<b>x", "ünïcode", "a.b-c_d"):
+        assert parse_scene(_edit('topic = "t"', f'topic = "t"\nname = "{name}"'), "n.toml").name == name
