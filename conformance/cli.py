@@ -132,12 +132,15 @@ def cmd_run(args) -> int:
     out = _writable_dir(args.out, "--out", ("results.jsonl", "run.json", "index.html"))
     try:
         with runner.open_executor(args.executor) as executor:
-            results, _ = runner.run(scenes, specs, out, jobs=args.jobs, timeout=args.timeout, resume=args.resume,
-                                    executor=executor)
+            results, meta = runner.run(scenes, specs, out, jobs=args.jobs, timeout=args.timeout,
+                                       resume=args.resume, executor=executor)
     except (runner.ExecutorError, ConventionsError) as e:
         raise UsageError(str(e)) from None
     report.build(out)
     print(_summary(results, out))
+    # unsandboxed candidates and flagged pairs (docs/SECURITY.md), after the summary, loudly
+    for note in report.security_notes(meta, [{"renderer": r.renderer, "flags": r.flags} for r in results]):
+        print(f"WARNING: {note}")
     bad = {"fail", "error"} | ({"unavailable"} if STRICT else set())
     return EXIT_FAIL if any(r.verdict in bad for r in results) else EXIT_OK
 

@@ -4,6 +4,14 @@ Layout: ``golden/<scene>.<sha12>.npz`` (float32 ``color``, ``depth``, ``mask``: 
 and ``golden/manifest.json`` recording per scene its file, the file's sha256, the scene
 file's sha256, the oracle version and the settings.
 
+The hashes are also pinned in the installed package: ``conformance/golden/pins.json``
+(file name -> sha256 of every golden and reference file, committed with the code;
+``golden regenerate`` of the default folder rewrites it). Before a golden is used its
+bytes must match the manifest and the pin; a mismatch raises :class:`GoldenError` (the
+pair's verdict ``error``, naming the file), never a silent live render. A folder chosen
+with ``GFX_ORACLE_GOLDEN_DIR`` may hold files the pins do not name (its own goldens):
+those are used, and the reference says "unpinned".
+
 Regeneration is atomic: new files get new content-addressed names (old ones are never
 overwritten), the manifest is replaced in one ``os.replace``, and only then are files the
 manifest no longer names deleted. Killed at any point, the manifest names a complete,
@@ -31,6 +39,68 @@ from oracle.scene import Frame
 DEFAULT_DIR = Path(__file__).resolve().parent.parent.parent / "golden"
 MANIFEST = "manifest.json"
 FORMAT = 1
+PINS = Path(__file__).resolve().parent / "pins.json"
+
+
+class GoldenError(RuntimeError):
+    """A golden file whose bytes do not match its manifest entry or its pin (tampered)."""
+
+
+def read_pins(path: Path = PINS) -> dict[str, str]:
+    """The pinned sha256 of every golden file, by file name (empty when there is no pin file)."""
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        return {}
+    files = doc.get("files") if isinstance(doc, dict) else None
+    if not isinstance(files, dict):
+        raise GoldenError(f"{path}: not a pin file (expected {{\"format\": 1, \"files\": {{name: sha256}}}})")
+    return {str(k): str(v) for k, v in files.items()}
+
+
+def write_pins(entries: dict, path: Path = PINS) -> None:
+    """Pin every file a manifest's ``scenes`` entries name, with its sha256."""
+    files = {}
+    for e in entries.values():
+        files[e["file"]] = e["sha256"]
+        if "reference_file" in e:
+            files[e["reference_file"]] = e["reference_sha256"]
+    doc = {"format": FORMAT, "files": dict(sorted(files.items()))}
+    _write_atomic(path, (json.dumps(doc, indent=2, sort_keys=True) + "\n").encode())
+
+
+def _is_default(root: Path) -> bool:
+    try:
+        return root.resolve() == DEFAULT_DIR.resolve()
+    except OSError:
+        return False
+
+
+def checked_bytes(root: Path, name: str, manifest_sha: str) -> tuple[bytes | None, str]:
+    """A golden file's bytes once they match the manifest's sha256 and the pin: ``(bytes,
+    "")``, ``(bytes, "unpinned")`` in a non-default folder, ``(None, why)`` when the file is
+    missing; raises :class:`GoldenError` on any mismatch."""
+    p = root / name
+    try:
+        if not p.is_file():
+            return None, f"golden file {name} is missing"
+        data = p.read_bytes()
+    except OSError as e:
+        return None, f"golden file {name} is unreadable ({e.strerror})"
+    sha = hashlib.sha256(data).hexdigest()
+    if sha != manifest_sha:
+        raise GoldenError(f"golden file {p} does not match its sha256 in {root / MANIFEST} (tampered or torn); "
+                          "restore it (git checkout golden/) or run: conformance golden regenerate")
+    pinned = read_pins().get(name)
+    if pinned is None:
+        if _is_default(root):
+            raise GoldenError(f"golden file {p} is not pinned in {PINS} (the manifest names a file the package "
+                              "does not know); restore golden/ or run: conformance golden regenerate")
+        return data, "unpinned"
+    if pinned != sha:
+        raise GoldenError(f"golden file {p} has sha256 {sha[:12]}..., but {PINS.name} pins {pinned[:12]}... "
+                          "(tampered); restore it or run: conformance golden regenerate")
+    return data, ""
 
 
 def golden_dir() -> Path:
@@ -53,18 +123,18 @@ def load_reference(sf: SceneFile, root: Path | None = None) -> Frame | None:
     entry = read_manifest(root).get("scenes", {}).get(sf.name)
     if not entry or "reference_file" not in entry or entry["scene_sha256"] != sf.sha256:
         return None
-    p = root / entry["reference_file"]
-    try:
-        data = p.read_bytes()
-    except OSError:
-        return None
-    if hashlib.sha256(data).hexdigest() != entry["reference_sha256"]:
-        return None
-    return read_frame(p)
+    data, _ = checked_bytes(root, entry["reference_file"], entry["reference_sha256"])
+    return None if data is None else frame_from_bytes(data)
 
 
 def read_frame(path: Path) -> Frame:
-    with np.load(path) as z:
+    with np.load(path, allow_pickle=False) as z:
+        return Frame(color=z["color"], depth=z["depth"], aovs={"mask": z["mask"]})
+
+
+def frame_from_bytes(data: bytes) -> Frame:
+    """A frame from npz bytes already checked (so the file cannot change between check and use)."""
+    with np.load(io.BytesIO(data), allow_pickle=False) as z:
         return Frame(color=z["color"], depth=z["depth"], aovs={"mask": z["mask"]})
 
 
@@ -97,21 +167,19 @@ def settings(sf: SceneFile) -> dict:
 
 
 def load_golden(sf: SceneFile, root: Path | None = None) -> tuple[Frame | None, str]:
-    """The scene's golden frame, or (None, why not): missing, corrupt or stale."""
+    """The scene's golden frame, or (None, why not): missing or stale (a live render then
+    stands in); ``why`` is "unpinned" for a file of a custom folder the pins do not name.
+    Raises :class:`GoldenError` when the file's bytes match neither manifest nor pin."""
     root = root or golden_dir()
     entry = read_manifest(root).get("scenes", {}).get(sf.name)
     if entry is None:
         return None, "no golden for this scene"
     if entry["scene_sha256"] != sf.sha256:
         return None, "the scene file changed since its golden was made (run: conformance golden regenerate)"
-    p = root / entry["file"]
-    try:
-        data = p.read_bytes()
-    except OSError:
-        return None, f"golden file {entry['file']} is missing"
-    if hashlib.sha256(data).hexdigest() != entry["sha256"]:
-        return None, f"golden file {entry['file']} does not match its sha256"
-    return read_frame(p), ""
+    data, why = checked_bytes(root, entry["file"], entry["sha256"])
+    if data is None:
+        return None, why
+    return frame_from_bytes(data), why
 
 
 @dataclass
@@ -165,6 +233,8 @@ def regenerate(scenes: list[SceneFile], root: Path | None = None, log=print) -> 
     new_manifest = {"format": FORMAT, "oracle_version": ORACLE_VERSION,
                     "scenes": dict(sorted(entries.items()))}
     _write_atomic(root / MANIFEST, (json.dumps(new_manifest, indent=2, sort_keys=True) + "\n").encode())
+    if _is_default(root):
+        write_pins(new_manifest["scenes"])
     keep = {e["file"] for e in entries.values()} | {e["reference_file"] for e in entries.values()
                                                      if "reference_file" in e} | {MANIFEST}
     for p in root.glob("*.npz"):
@@ -188,7 +258,11 @@ def verify(scenes: list[SceneFile], root: Path | None = None, tolerance: float =
     """
     out = []
     for sf in scenes:
-        frame, why = load_golden(sf, root)
+        try:
+            frame, why = load_golden(sf, root)
+        except GoldenError as e:
+            out.append(Verification(sf.name, False, str(e)))
+            continue
         if frame is None:
             out.append(Verification(sf.name, False, why))
             continue

@@ -150,9 +150,16 @@ def reference_for(sf: SceneFile, ref: tuple[Frame, str], conv: conventions.Conve
     return out
 
 
-def reference(sf: SceneFile) -> tuple[Frame, str]:
-    """What a scene is judged against: its golden, else a live oracle render (and why)."""
-    g, why = golden.load_golden(sf)
+def reference(sf: SceneFile) -> tuple[Frame | None, str]:
+    """What a scene is judged against: its golden, else a live oracle render (and why).
+
+    ``(None, message)`` when the golden fails its sha256 or its pin
+    (:class:`conformance.golden.GoldenError`): every pair of the scene is then ``error``
+    with that message, never judged against a stand-in."""
+    try:
+        g, why = golden.load_golden(sf)
+    except golden.GoldenError as e:
+        return None, str(e)
     if g is None:
         return oracle_render(sf.scene), f"live oracle render ({why})"
-    return g, "golden"
+    return g, "golden (unpinned: a custom GFX_ORACLE_GOLDEN_DIR)" if why == "unpinned" else "golden"

@@ -289,6 +289,28 @@ def _renderer_rows(renderers: list[str], meta: dict, results: list[dict]) -> lis
     return rows
 
 
+def security_notes(meta: dict, results: list[dict]) -> list[str]:
+    """What the report must say loudly (docs/SECURITY.md): candidates that ran without a
+    sandbox (run.json's ``info.sandbox`` is ``none: <why>``) and flagged pairs."""
+    known = meta.get("renderers") if isinstance(meta.get("renderers"), dict) else {}
+    notes = []
+    for spec, info in known.items():
+        cfg = info.get("info") if isinstance(info, dict) and isinstance(info.get("info"), dict) else {}
+        sb = str(cfg.get("sandbox", ""))
+        if sb.startswith("none:"):
+            notes.append(f"renderer {spec} ran WITHOUT A SANDBOX ({sb[len('none:'):].strip()}): "
+                         "its verdicts are only as trustworthy as its code")
+    flagged: dict[str, dict[str, int]] = {}
+    for r in results:
+        for f in r.get("flags") or []:
+            by = flagged.setdefault(str(r.get("renderer")), {})
+            by[str(f)] = by.get(str(f), 0) + 1
+    for spec, fs in flagged.items():
+        for f, n in fs.items():
+            notes.append(f"renderer {spec} is flagged: {f} ({n} pair{'s' if n != 1 else ''})")
+    return notes
+
+
 def _run_rows(meta: dict) -> list[tuple[str, str]]:
     mach = meta.get("machine") if isinstance(meta.get("machine"), dict) else {}
     t = num(meta.get("total_time_s"))
@@ -354,7 +376,8 @@ def build(out: Path) -> Path:
                     "spec": rn, "anchor": "r-" + rslug[rn], "verdict": str(r.get("verdict") or "unknown"),
                     "vclass": _vclass(r.get("verdict")), "message": str(r.get("message") or ""),
                     "time": _time(r.get("time_s")), "passes": [str(p) for p in (r.get("passes") or [])],
-                    "reference": str(r.get("reference") or ""), "rows": check_rows(r), **e})
+                    "reference": str(r.get("reference") or ""), "rows": check_rows(r),
+                    "flags": [str(f) for f in (r.get("flags") or [])], **e})
             prev_s = scenes[i - 1] if i > 0 else None
             next_s = scenes[i + 1] if i + 1 < len(scenes) else None
             html = tpl.render(
@@ -378,7 +401,8 @@ def build(out: Path) -> Path:
                     continue
                 row_cells.append({"verdict": str(r.get("verdict") or "unknown"), "vclass": _vclass(r.get("verdict")),
                                   "href": f"scenes/{scene_slug[s]}.html#r-{rslug[rn]}", "worst": worst_metric(r),
-                                  "title": str(r.get("message") or ""), "time": _time(r.get("time_s"))})
+                                  "title": str(r.get("message") or ""), "time": _time(r.get("time_s")),
+                                  "flags": [str(f) for f in (r.get("flags") or [])]})
             failing = any(c and c["verdict"] in FAILING for c in row_cells)
             rows.append({"scene": s, "page": f"scenes/{scene_slug[s]}.html", "failing": failing,
                          "topic": str(smeta.get(s, {}).get("topic") or ""), "cells": row_cells})
@@ -386,6 +410,7 @@ def build(out: Path) -> Path:
         html = env.get_template("index.html").render(
             rows=rows, renderers=_renderer_rows(renderers, meta, results), run=_run_rows(meta), counts=counts,
             other=other, warnings=warnings + [w for a in scene_assets for w in a.get("warnings", [])],
+            security=security_notes(meta, results),
             n_failing=sum(1 for r in rows if r["failing"]), build_s=build_s,
             speed=(out / "sweep" / "sweep.json").exists(), **_csp(env, "index.js"))
         (tmp / "index.html").write_text(html, encoding="utf-8")

@@ -40,7 +40,9 @@ def safe_name(name: str) -> str:
     return s
 
 
-def save_frame(out: Path, scene: str, renderer: str, frame: Frame) -> None:
+def save_frame(out: Path, scene: str, renderer: str, frame: Frame | None) -> None:
+    if frame is None:  # no reference: the golden failed its pin (every pair of it is an error)
+        return
     d = out / "frames" / safe_name(scene)
     d.mkdir(parents=True, exist_ok=True)
     (d / f"{safe_name(renderer)}.npz").write_bytes(golden.frame_bytes(frame))
@@ -131,6 +133,8 @@ def run(scenes: list[SceneFile], renderers: list[str], out: Path, jobs: int = 1,
 def render_and_judge(w: Worker, spec: str, sf: SceneFile, ref: tuple[Frame, str], out: Path,
           timeout: float) -> Result:
     base = {"scene": sf.name, "renderer": spec, "reference": ref[1]}
+    if ref[0] is None:  # the golden failed its sha256 or pin: ref[1] names the file
+        return Result(**base, verdict="error", message=ref[1])
     if not w.available:
         return Result(**base, verdict="unavailable", message=w.reason)
     missing = [c for c in sf.requires if c not in w.capabilities]
