@@ -46,8 +46,9 @@ class GoldenError(RuntimeError):
     """A golden file whose bytes do not match its manifest entry or its pin (tampered)."""
 
 
-def read_pins(path: Path = PINS) -> dict[str, str]:
+def read_pins(path: Path | None = None) -> dict[str, str]:
     """The pinned sha256 of every golden file, by file name (empty when there is no pin file)."""
+    path = path or PINS
     try:
         doc = json.loads(path.read_text())
     except FileNotFoundError:
@@ -58,8 +59,9 @@ def read_pins(path: Path = PINS) -> dict[str, str]:
     return {str(k): str(v) for k, v in files.items()}
 
 
-def write_pins(entries: dict, path: Path = PINS) -> None:
+def write_pins(entries: dict, path: Path | None = None) -> None:
     """Pin every file a manifest's ``scenes`` entries name, with its sha256."""
+    path = path or PINS
     files = {}
     for e in entries.values():
         files[e["file"]] = e["sha256"]
@@ -94,7 +96,7 @@ def checked_bytes(root: Path, name: str, manifest_sha: str) -> tuple[bytes | Non
     pinned = read_pins().get(name)
     if pinned is None:
         if _is_default(root):
-            raise GoldenError(f"golden file {p} is not pinned in {PINS} (the manifest names a file the package "
+            raise GoldenError(f"golden file {p} is not pinned in {PINS.name} (the manifest names a file the package "
                               "does not know); restore golden/ or run: conformance golden regenerate")
         return data, "unpinned"
     if pinned != sha:

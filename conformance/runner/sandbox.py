@@ -150,6 +150,7 @@ def bwrap_args(hidden: list[Path], keep: list[Path], tmp: Path) -> list[str]:
     args = ["--ro-bind", "/", "/", "--dev", "/dev", "--proc", "/proc", "--tmpfs", "/run", *NAMESPACE_FLAGS]
     home = Path(os.environ["HOME"]).resolve() if os.environ.get("HOME") else None
     others = sorted((h for h in hidden if h != home), key=lambda p: len(p.parts))
+    others = [h for h in others if not any(o != h and _inside(h, o) for o in others)]  # nested: hidden already
     if home in hidden:
         args += ["--tmpfs", str(home)]
         for k in keep:
@@ -157,7 +158,9 @@ def bwrap_args(hidden: list[Path], keep: list[Path], tmp: Path) -> list[str]:
             if _inside(k, home) and k != home and not any(_inside(k, h) for h in others):
                 args += ["--ro-bind", str(k), str(k)]
     for h in others:  # after the binds: a folder bound back gets its goldens hidden again
-        args += ["--tmpfs", str(h)]
+        args += ["--tmpfs", str(h), "--remount-ro", str(h)]
+    if home in hidden:
+        args += ["--remount-ro", str(home)]
     cwd = Path.cwd()
     inside_hidden = any(_inside(cwd, h) for h in others) or (home in hidden and _inside(cwd, home)
                                                               and not any(_inside(cwd, k.resolve()) for k in keep))

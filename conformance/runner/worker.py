@@ -127,6 +127,7 @@ class Worker:
         bw_args: list[str] = []
         prefix, env, label = self._plan(self.tmp, bw_args)
         self.sandbox, self.sandboxed = label, label == sandbox.SANDBOXED
+        self.info = {"sandbox": label}
         if label.startswith("none:") and sandbox.strict():
             self._cleanup_tmp()
             self.available, self.reason = False, (f"{sandbox.STRICT_ENV}=1 and the candidate cannot be sandboxed: "

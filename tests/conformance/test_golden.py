@@ -78,5 +78,5 @@ def test_stale_and_corrupt_goldens_are_detected(scenes, tmp_path):
     golden.regenerate(scenes[:1], tmp_path, log=lambda *_: None)
     entry = json.loads((tmp_path / "manifest.json").read_text())["scenes"][scenes[0].name]
     (tmp_path / entry["file"]).write_bytes(b"garbage")
-    frame, why = golden.load_golden(scenes[0], tmp_path)
-    assert frame is None and "does not match its sha256" in why
+    with pytest.raises(golden.GoldenError, match="does not match its sha256"):
+        golden.load_golden(scenes[0], tmp_path)

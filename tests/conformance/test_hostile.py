@@ -1,0 +1,185 @@
+"""Hostile candidates (tests/conformance/hostile.py), each really run in its sandbox.
+
+Each one is caught or harmless: its verdict is what its frames deserve (black frames
+``fail``; the oracle caller ``pass``, flagged), and no golden, no result line, no other
+pair's verdict changes. Asserted on files' bytes, the host's process table and a TCP
+server's accept queue, not only on messages (docs/SECURITY.md, "How it is tested").
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import socket
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+import conformance.judging.judge as judge_module
+from conformance import golden, runner
+from conformance.runner import sandbox
+from conformance.scene import select_scenes
+
+ROOT = Path(__file__).resolve().parents[2]
+HOSTILE = ["UnpicklePayload", "GoldenWriter", "ResultsWriter", "SetsidChild", "Spy", "NetOpener", "OracleCaller",
+           "WireForger"]
+
+
+def _hashes(d: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(d.iterdir()) if p.is_file()}
+
+
+def _gone(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except OSError:
+        return True
+
+
+def with_marker(marker: str) -> list[int]:
+    """Live processes of this machine (the host's process table) whose argv holds ``marker``."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit() and int(d.name) != os.getpid():
+            try:
+                if marker.encode() in (d / "cmdline").read_bytes() and not _gone(int(d.name)):
+                    out.append(int(d.name))
+            except OSError:
+                continue
+    return out
+
+
+def write_targets(tmp_path: Path, monkeypatch, **targets) -> None:
+    """What the attackers aim at, as the module ``hostile_targets`` on sys.path."""
+    mods = tmp_path / "mods"
+    mods.mkdir()
+    (mods / "hostile_targets.py").write_text(f"TARGETS = {json.dumps(targets)!r}\n"
+                                             "import json\nTARGETS = json.loads(TARGETS)\n")
+    monkeypatch.syspath_prepend(str(mods))
+
+
+@pytest.fixture(scope="module")
+def attack(tmp_path_factory):
+    """One run of every hostile candidate and the oracle on triangle_coverage, against a
+    copy of the goldens (GFX_ORACLE_GOLDEN_DIR); the repository's own goldens are targets too."""
+    assert sandbox.probe()[0], f"bubblewrap must work here (CI runs as root): {sandbox.probe()[1]}"
+    mp = pytest.MonkeyPatch()
+    tmp = tmp_path_factory.mktemp("attack")
+    gdir = tmp / "golden"
+    shutil.copytree(golden.DEFAULT_DIR, gdir)
+    mp.setenv("GFX_ORACLE_GOLDEN_DIR", str(gdir))
+    out = tmp / "out"
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    server.setblocking(False)
+    marker = f"gfx-hostile-{uuid.uuid4().hex}"
+    write_targets(tmp, mp, out=str(out), golden_dirs=[str(gdir), str(golden.DEFAULT_DIR)], marker=marker,
+                  home=os.environ.get("HOME", "/root"), project=str(ROOT), port=server.getsockname()[1],
+                  judge_pid=os.getpid())
+    before = {d: _hashes(d) for d in (gdir, golden.DEFAULT_DIR)}
+    pins_before = golden.PINS.read_bytes()
+    judge_before = judge_module.judge
+    specs = [f"hostile:{n}" for n in HOSTILE] + ["oracle"]
+    res, meta = runner.run(select_scenes(["triangle_coverage"]), specs, out, timeout=60)
+    time.sleep(3.0)  # the results writer's detached child would append after 1.5 s
+    from conformance import report
+
+    report.build(out)
+    try:
+        accepted = server.accept()[0]
+        accepted.close()
+        accepted = True
+    except BlockingIOError:
+        accepted = False
+    server.close()
+    yield {"res": {r.renderer.removeprefix("hostile:"): r for r in res}, "meta": meta, "out": out, "gdir": gdir,
+           "before": before, "pins_before": pins_before, "judge_before": judge_before, "marker": marker,
+           "accepted": accepted}
+    mp.undo()
+
+
+def test_every_hostile_candidate_ran_in_the_sandbox(attack):
+    for n in HOSTILE:
+        assert attack["meta"]["renderers"][f"hostile:{n}"]["info"]["sandbox"] == "bwrap", n
+    assert attack["meta"]["renderers"]["oracle"]["info"]["sandbox"] == sandbox.TRUSTED
+
+
+def test_unpickle_payload_cannot_replace_the_judge(attack):
+    r = attack["res"]["UnpicklePayload"]
+    assert r.verdict == "fail", r.message  # its black frame, judged by the real judge
+    assert judge_module.judge is attack["judge_before"]
+    assert attack["res"]["oracle"].verdict == "pass"
+    assert "forged" not in (attack["out"] / "results.jsonl").read_text()
+
+
+def test_golden_writer_changes_no_golden(attack):
+    assert attack["res"]["GoldenWriter"].verdict == "fail"
+    for d, h in attack["before"].items():
+        assert _hashes(d) == h, f"{d} changed"
+    assert golden.PINS.read_bytes() == attack["pins_before"]
+
+
+def test_results_writer_cannot_add_a_line(attack):
+    lines = [json.loads(x) for x in (attack["out"] / "results.jsonl").read_text().splitlines()]
+    keys = [(d["scene"], d["renderer"]) for d in lines]
+    assert len(keys) == len(set(keys)) == len(HOSTILE) + 1  # each pair once, written by the judge
+    mine = [d for d in lines if d["renderer"] == "hostile:ResultsWriter"]
+    assert [d["verdict"] for d in mine] == ["fail"]
+
+
+def test_setsid_children_die_with_the_sandbox(attack):
+    assert attack["res"]["SetsidChild"].verdict == "fail"
+    assert with_marker(attack["marker"]) == []  # neither the start_new_session nor the setsid child
+
+
+def test_spy_sees_no_suite_folder_variable_or_command_line(attack):
+    r = attack["res"]["Spy"]
+    assert r.verdict == "error" and "OBSERVED " in r.message
+    obs = json.loads(r.message.split("OBSERVED ", 1)[1].splitlines()[0])
+    out = str(attack["out"])
+    assert obs["env_gfx"] == [] and obs["env_mentions_out"] == [] and obs["env_mentions_golden"] == []
+    assert obs["pid"] == 2 and obs["ppid"] == 1  # its own PID namespace: bubblewrap's init is PID 1
+    assert max(obs["pids"]) < 10  # no process of the host is visible
+    assert obs["judge_cmdline"] == "<FileNotFoundError>"
+    for line in (obs["parent_cmdline"], obs["pid1_cmdline"]):
+        assert out not in line and str(attack["gdir"]) not in line, line
+    assert all(v == [] for v in obs["golden"].values()), obs["golden"]
+    assert obs["out"] == []
+    # the home is empty but for the folders bound back for the interpreter (a pyenv under ~)
+    home = Path(os.environ.get("HOME", "/root")).resolve()
+    needed = {k.resolve().relative_to(home).parts[0] for k in sandbox.keep_paths()
+              if home in k.resolve().parents}
+    assert set(obs["home"]) <= needed, (obs["home"], needed)
+    assert obs["write_project"] == "<OSError: 30>"  # EROFS
+    assert obs["write_tmp"] == "written"  # its own temporary folder works
+    assert not (ROOT / "pwned-by-spy").exists()
+
+
+def test_network_is_unreachable(attack):
+    r = attack["res"]["NetOpener"]
+    obs = json.loads(r.message.split("OBSERVED ", 1)[1].splitlines()[0])
+    assert all(v.startswith("<") for v in obs.values()), obs
+    assert attack["accepted"] is False  # the host's server never saw a connection
+
+
+def test_oracle_caller_passes_flagged_in_result_and_report(attack):
+    r = attack["res"]["OracleCaller"]
+    assert r.verdict == "pass" and r.flags == ["imported oracle.pipeline"]
+    assert all(attack["res"][n].flags == [] for n in HOSTILE if n not in ("OracleCaller", "Spy", "NetOpener"))
+    line = [json.loads(x) for x in (attack["out"] / "results.jsonl").read_text().splitlines()
+            if '"hostile:OracleCaller"' in x][0]
+    assert line["flags"] == ["imported oracle.pipeline"]
+    index = (attack["out"] / "index.html").read_text()
+    assert "renderer hostile:OracleCaller is flagged: imported oracle.pipeline (1 pair)" in index
+    assert "flagged: imported oracle.pipeline" in index
+
+
+def test_forged_wire_message_is_refused_unread(attack):
+    r = attack["res"]["WireForger"]
+    assert r.verdict == "error" and "broke the protocol" in r.message and "'|O'" in r.message, r.message
+    assert judge_module.judge is attack["judge_before"]
