@@ -499,7 +499,8 @@ def _mesh_file(m: dict[str, Any], v: _Validator, path: str, source: Path):
     except MemoryError:
         raise
     except Exception as e:  # noqa: BLE001 - any parser failure is a bad file
-        raise v.fail(f"{path}.file", f"{m['file']!r} is not a readable mesh ({type(e).__name__}: {e})") from None
+        hint = "; only the file itself is read: embed a .gltf's buffers or use .glb" if p.suffix == ".gltf" else ""
+        raise v.fail(f"{path}.file", f"{m['file']!r} is not a readable mesh ({type(e).__name__}: {e}){hint}") from None
     if pos.ndim != 2 or pos.shape[1:] != (3,) or not len(pos) or idx.ndim != 2 or idx.shape[1:] != (3,) or not len(idx):
         raise v.fail(f"{path}.file", f"{m['file']!r} has no triangles")
     if not np.all(np.isfinite(pos)):

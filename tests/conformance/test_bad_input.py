@@ -403,6 +403,19 @@ def test_texture_and_mesh_file_that_are_fifos_are_refused(tmp_path, capsys, alar
     _refused(path, tmp_path, capsys, "meshes[0].file", "m.obj is a FIFO")
 
 
+def test_gltf_whose_buffer_is_a_fifo_is_refused_unopened(tmp_path, capsys, alarm):
+    # only the mesh file itself is read (from bytes, no resolver): its external buffer never is
+    os.mkfifo(tmp_path / "buf.bin")
+    (tmp_path / "m.gltf").write_text(
+        '{"asset": {"version": "2.0"}, "buffers": [{"uri": "buf.bin", "byteLength": 36}], "bufferViews": '
+        '[{"buffer": 0, "byteLength": 36}], "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, '
+        '"type": "VEC3", "max": [1, 1, 0], "min": [0, 0, 0]}], "meshes": [{"primitives": [{"attributes": '
+        '{"POSITION": 0}}]}], "nodes": [{"mesh": 0}], "scenes": [{"nodes": [0]}], "scene": 0}')
+    path = tmp_path / "gltf.toml"
+    path.write_text(_edit('primitive = "triangles"', 'primitive = "file"\nfile = "m.gltf"'))
+    _refused(path, tmp_path, capsys, "meshes[0].file", "'m.gltf' is not a readable mesh", "use .glb")
+
+
 def test_texture_that_is_a_character_device_is_refused(tmp_path, capsys, alarm):
     # /dev/zero never ends: a device node with its numbers (1, 5) inside the scene's folder
     if os.geteuid() != 0:
@@ -600,3 +613,23 @@ def test_scene_names_with_spaces_and_markup_are_valid():
 
     for name in ("x y", "<b>x", "ünïcode", "a.b-c_d"):
         assert parse_scene(_edit('topic = "t"', f'topic = "t"\nname = "{name}"'), "n.toml").name == name
+
+
+@pytest.mark.parametrize("ext", ["obj", "ply", "stl", "glb"])
+def test_valid_mesh_files_render_like_the_same_inline_triangle(ext, tmp_path):
+    # read from bytes (no resolver): the same triangle as BASE's inline one gives the same frame
+    import trimesh
+
+    from conformance.scene import parse_scene
+    from oracle.pipeline import render
+
+    tri = trimesh.Trimesh(vertices=[[0, 0, 0], [1, 0, 0], [0, 1, 0]], faces=[[0, 1, 2]], process=False)
+    (tmp_path / f"m.{ext}").write_bytes(tri.export(file_type=ext) if ext != "obj" else tri.export(file_type="obj").encode())
+    path = tmp_path / "file.toml"
+    path.write_text(_edit('primitive = "triangles"', f'primitive = "file"\nfile = "m.{ext}"').replace(
+        "positions = [[0, 0, 0], [1, 0, 0], [0, 1, 0]]\nindices = [[0, 1, 2]]\n", ""))
+    from conformance.scene import load_scene
+
+    got = render(load_scene(path).scene)
+    want = render(parse_scene(BASE, str(tmp_path / "inline.toml")).scene)
+    assert got.aovs["mask"].sum() > 0 and np.array_equal(got.color, want.color)
