@@ -154,11 +154,20 @@ def wrap_index(i: ArrayLike, size: int, mode: str = "repeat") -> IArray:
     ii = np.asarray(i)
     if ii.dtype.kind not in "iu":
         raise ValueError(f"i: expected integer texel indices, got dtype {ii.dtype}")
-    ii = ii.astype(np.int64)
+    return _wrap_int(ii.astype(np.int64), size, mode)
+
+
+def _mod(ii: IArray, n: int) -> IArray:
+    """``ii mod n`` (>= 0); for a power of two n the same integers by a bit mask."""
+    return ii & (n - 1) if n & (n - 1) == 0 else np.mod(ii, n)
+
+
+def _wrap_int(ii: IArray, size: int, mode: str) -> IArray:
+    """:func:`wrap_index` on int64 indices with a validated mode."""
     if mode == "repeat":
-        return np.mod(ii, size)
+        return _mod(ii, size)
     if mode == "mirrored_repeat":
-        return (size - 1) - _mirror(np.mod(ii, 2 * size) - size)
+        return (size - 1) - _mirror(_mod(ii, 2 * size) - size)
     if mode == "clamp_to_edge":
         return np.clip(ii, 0, size - 1)
     if mode == "clamp_to_border":
@@ -171,15 +180,20 @@ def _wrap_float(fi: Array, size: int, mode: str) -> IArray:
     number of periods (repeat modes) or clamped (clamp modes), which leaves the wrapped
     index unchanged and keeps the int64 conversion exact."""
     if mode in ("repeat", "mirrored_repeat"):
-        fi = np.where(np.abs(fi) > _BIG, np.mod(fi, 2.0 * size), fi)
+        big = np.abs(fi) > _BIG
+        if big.any():
+            fi = np.where(big, np.mod(fi, 2.0 * size), fi)
     else:
         fi = np.clip(fi, -(size + 1.0), size + 1.0)
-    return wrap_index(fi.astype(np.int64), size, mode)
+    return _wrap_int(fi.astype(np.int64), size, mode)
 
 
 def _lookup(tex3: Array, i: IArray, j: IArray, border: Array) -> Array:
     """Texels at wrapped indices (j from the bottom); indices outside select ``border``."""
     h, w = tex3.shape[:2]
+    if (i.size and tex3.flags.c_contiguous and i.min() >= 0 and i.max() < w
+            and j.min() >= 0 and j.max() < h):  # all inside: one gather by flat index
+        return tex3.reshape(h * w, tex3.shape[2])[(h - 1 - j) * w + i]
     inside = (i >= 0) & (i < w) & (j >= 0) & (j < h)
     vals = tex3[h - 1 - np.clip(j, 0, h - 1), np.clip(i, 0, w - 1)]
     if np.all(inside):

@@ -738,3 +738,20 @@ def test_ewa_result_of_a_query_does_not_depend_on_its_batch(pyr64):
     batch = T.sample_ewa(pyr64, s, t, *d)
     one = np.array([T.sample_ewa(pyr64, s[k], t[k], *d[:, k]) for k in range(n)])
     np.testing.assert_array_equal(batch, one)
+
+
+@pytest.mark.parametrize("size", [1, 2, 3, 4, 5, 8, 16, 17])
+def test_repeat_wraps_equal_the_gl_table_per_index(size):
+    # power-of-two sizes take a bit mask, the others np.mod: both must be GL's table
+    i = np.arange(-70, 70)
+    mirror = lambda a: a if a >= 0 else -(1 + a)  # noqa: E731
+    assert T.wrap_index(i, size, "repeat").tolist() == [k % size for k in i.tolist()]
+    assert T.wrap_index(i, size, "mirrored_repeat").tolist() == [
+        (size - 1) - mirror((k % (2 * size)) - size) for k in i.tolist()]
+
+
+def test_fetch_inside_and_outside_the_texture():
+    tex = np.arange(12.0).reshape(3, 4)
+    assert T.fetch(tex, [0, 3, 1], [0, 2, 1]).tolist() == [8.0, 3.0, 5.0]  # all inside
+    got = T.fetch(tex, [-1, 0, 4], [0, 0, 3], wrap="clamp_to_border", border=-1.0)
+    assert got.tolist() == [-1.0, 8.0, -1.0]
