@@ -12,7 +12,10 @@ and over the last two.
 Median ms per frame for each renderer and scene, the ratios oracle / pyrender and
 oracle / mitsuba from that one run, and their geometric means over the scenes both
 renderers of a ratio draw (a pair the benchmark skipped, a renderer lacking a capability
-the scene needs, is ``n/a``).
+the scene needs, is ``n/a``). ``harness ms``: what ``conformance run`` spends on one
+oracle pair of the scene besides rendering it (``test_harness``: load, reference, save,
+check, judge), and the "fastest" column is the oracle's ratio to the faster of pyrender
+and Mitsuba where either draws the scene (the 5x target).
 """
 
 from __future__ import annotations
@@ -36,9 +39,11 @@ def table(doc: dict) -> str:
         med[(e["scene"], e["renderer"])] = b["stats"]["median"]
         info[e["scene"]] = e
     scenes = sorted(info, key=lambda s: (s.endswith("@512"), s))
-    rows = ["| scene | pixels | triangles | oracle ms | pyrender ms | mitsuba ms | oracle / pyrender | oracle / mitsuba |",
-            "|---|---|---|---|---|---|---|---|"]
+    rows = ["| scene | pixels | triangles | oracle ms | pyrender ms | mitsuba ms | oracle / pyrender | "
+            "oracle / mitsuba | oracle / fastest | harness ms |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
     logs: dict[str, list[float]] = {"pyrender": [], "mitsuba": []}
+    worst: list[tuple[float, str]] = []
     for s in scenes:
         cells = [s, _k(info[s]["pixels"]), str(info[s]["triangles"])]
         cells += [f"{med[(s, r)] * 1e3:.1f}" if (s, r) in med else "n/a" for r in RENDERERS]
@@ -50,13 +55,24 @@ def table(doc: dict) -> str:
                     logs[r].append(math.log(q))
             else:
                 cells.append("-")
+        real = [med[(s, r)] for r in ("pyrender", "mitsuba") if (s, r) in med]
+        if real and (s, "oracle") in med:
+            q = med[(s, "oracle")] / min(real)
+            cells.append(f"{q:.1f}x")
+            worst.append((q, s))
+        else:
+            cells.append("-")
+        cells.append(f"{med[(s, 'harness')] * 1e3:.1f}" if (s, "harness") in med else "-")
         rows.append("| " + " | ".join(cells) + " |")
     out = "\n".join(rows) + "\n\n"
     for r, v in logs.items():
         if v:
             out += (f"oracle / {r}: geometric mean {math.exp(sum(v) / len(v)):.2f}x over {len(v)} scenes "
                     f"(min {math.exp(min(v)):.2f}x, max {math.exp(max(v)):.1f}x)\n")
-    for r in RENDERERS:
+    over = sorted((w for w in worst if w[0] > 5.0 and not w[1].endswith("@512")), reverse=True)
+    out += (f"oracle / fastest real renderer above 5x: {len(over)} scenes"
+            + (": " + ", ".join(f"{s} {q:.1f}x" for q, s in over) if over else "") + "\n")
+    for r in (*RENDERERS, "harness"):
         tot = sum(t for (s, rr), t in med.items() if rr == r and not s.endswith("@512"))
         out += f"one frame of every scene it draws: {r} {tot:.2f} s\n"
     return out

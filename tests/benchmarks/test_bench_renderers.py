@@ -4,7 +4,13 @@ instance per spec for the session. A pair whose scene needs a capability the ren
 lacks is skipped (the runner's ``n/a``); the oracle renders every scene.
 
 ``sphere_blinn_phong@512`` is the scene at 512^2, the target of docs/BENCHMARKS.md
-(oracle at most 3x pyrender's time per frame at 1 sample)."""
+(oracle at most 3x pyrender's time per frame at 1 sample).
+
+``test_harness`` times, per scene, what ``conformance run`` does around one oracle pair
+besides rendering it (docs/BENCHMARKS.md's harness column): load the scene file, read
+its reference (the golden), save the reference and the frame, check and judge the frame
+against the reference for the oracle's conventions (the frame is rendered beforehand,
+outside the timed region; attribution runs only for failing pairs and is not timed)."""
 
 from __future__ import annotations
 
@@ -12,7 +18,11 @@ import pytest
 from bench_support import at_size, bench, renderers  # noqa: F401 - renderers is a fixture
 from strict import require
 
+from conformance.judging import conventions
+from conformance.judging.judge import check_frame, judge, reference, reference_for
+from conformance.runner.loop import save_frame
 from conformance.scene import load_scene, scene_names
+from oracle import pipeline
 
 RENDERERS = ["oracle", "pyrender", "mitsuba"]
 SCENES = [*scene_names(), "sphere_blinn_phong@512"]
@@ -40,3 +50,24 @@ def test_render(benchmark, renderers, spec, scene_name):  # noqa: F811 - the fix
                                 triangles=sum(len(m.indices) for m in scene.meshes))
     frame = bench(benchmark, r.render, scene)
     assert frame.color.shape == (scene.height, scene.width, 3)
+
+
+@pytest.mark.parametrize("scene_name", scene_names())
+def test_harness(benchmark, tmp_path, scene_name):
+    frame = pipeline.render(load_scene(scene_name).scene)
+
+    def pair():
+        sf = load_scene(scene_name)
+        ref = reference(sf)
+        save_frame(tmp_path, sf.name, "golden", ref[0])
+        assert not check_frame(frame, sf.scene)
+        save_frame(tmp_path, sf.name, "oracle", frame)
+        r = reference_for(sf, ref, conventions.DEFAULT)
+        return judge(sf, "oracle", frame, r[0], conventions.DEFAULT)
+
+    sc = load_scene(scene_name).scene
+    benchmark.group = f"harness: {scene_name}"
+    benchmark.extra_info.update(renderer="harness", scene=scene_name, pixels=sc.width * sc.height,
+                                triangles=sum(len(m.indices) for m in sc.meshes))
+    verdict = bench(benchmark, pair)[0]
+    assert verdict == "pass"
