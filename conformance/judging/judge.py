@@ -64,8 +64,8 @@ def judge(sf: SceneFile, renderer: str, frame: Frame, ref: Frame,
     ``ref`` is the reference for the renderer's conventions ``conv`` (:func:`reference_for`;
     None: the defaults). Its pixels that the declared vertex precision leaves ambiguous,
     and which the frame's coverage explains, are taken from the frame
-    (``coverage_either_way_px`` counts them); color thresholds widen by the declared
-    format's rounding (:func:`conformance.judging.precision.thresholds`)."""
+    (``coverage_either_way_px`` counts those whose coverage differs from the reference's);
+    color thresholds widen by the declared format's rounding (:func:`conformance.judging.precision.thresholds`)."""
     conv = conv or conventions.DEFAULT
     ref_scene, mirrored, _ = conventions.reference_scene(sf.scene, conv)
     what = (mirrored, conv.vertex_precision, ref_scene.samples, ref_scene.subpixel_bits)  # all the ambiguity sees

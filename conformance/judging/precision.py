@@ -302,11 +302,16 @@ def admissible(frame: Frame, amb: Ambiguity) -> NDArray[np.bool_]:
 def either_way(frame: Frame, ref: Frame, amb: Ambiguity) -> tuple[Frame, int]:
     """The reference with the pixels :func:`admissible` explains taken from ``frame``
     (color, depth, mask): samples within the bound of an edge count as covered or not.
-    Returns the adjusted reference and how many pixels were taken."""
+    Returns the adjusted reference and how many of those pixels the frame covers with
+    another number of samples than the reference (the differences they explain)."""
     take = admissible(frame, amb)
-    n = int(take.sum())
-    if not n:
+    if not take.any():
         return ref, 0
+    if "mask" in frame.aovs:
+        k = np.rint(np.asarray(frame.aovs["mask"], np.float64) * amb.n_samples)
+        n = int(np.count_nonzero(take & (k != amb.covered)))
+    else:
+        n = int(np.count_nonzero(take & (np.isfinite(frame.depth) != (amb.covered > 0))))
     color = np.array(ref.color, copy=True)
     color[take] = frame.color[take]
     depth = ref.depth
@@ -426,7 +431,7 @@ def derive(frame: Frame, ref: Frame, ref_scene: Scene, conv: Conventions, mirror
                 _AMBIGUITY[ck] = (key[0], amb)
         out.ambiguity = amb
         out.ref, out.taken_px = either_way(frame, out.ref, amb)
-        out.notes.append(amb.describe() + f"; {out.taken_px} px explained by them")
+        out.notes.append(amb.describe() + f"; {out.taken_px} px of coverage difference explained by them")
     return out
 
 

@@ -11,8 +11,9 @@ framebuffer's own rows, memory row 0 being window y = 0 (the bottom of the pictu
 The image is read back the way every GL program does (glReadPixels returns the bottom row
 first) and stored row 0 at the top. It declares what it does: origin bottom-left, the
 standard positions (as GL_SAMPLE_POSITION reports them: from the pixel's lower-left
-corner), float32 vertices. It draws unlit and vertex-colored meshes, point sampled or
-with MSAA (one evaluation per pixel at its center), with a per-sample z-buffer.
+corner), float32 vertices. It draws unlit, vertex-colored and Phong-shaded Blinn-Phong
+meshes under point lights, point sampled or with MSAA (one evaluation per pixel at its
+center), with a per-sample z-buffer.
 
 :class:`Unorm8Oracle` is the oracle read back through an 8-bit unorm render target;
 :class:`Unorm8PhongReflection` adds a real bug (Phong's reflection vector instead of
@@ -73,7 +74,7 @@ class GLWindowRaster(Renderer):
 
     name = "gl-window"
     capabilities = frozenset({"coverage", "depth", "perspective", "orthographic", "unlit", "vertex_color",
-                              "msaa", "top_left_rule"})
+                              "blinn_phong", "phong_shading", "msaa", "top_left_rule"})
     conventions = {"origin": "bottom-left", "sample_positions": {"4": [list(p) for p in STANDARD[4]]},
                    "vertex_precision": "float32", "subpixel_bits": 8}
     bits = 8
@@ -101,9 +102,10 @@ class GLWindowRaster(Renderer):
                             F32(h_px / 2) * ndc[:, 1] + F32(h_px / 2)], 1)  # y up: GL window coordinates
             zw = (F32(1) - ndc[:, 2]) / F32(2)
             fixed = np.rint(win.astype(np.float64) * one).astype(np.int64)  # round half to even
+            world, normals = _world(mesh)
             for tri in mesh.indices:
                 self._triangle(scene, mesh, tri, fixed[tri], win[tri], zw[tri], clip[tri, 3], eye_z[tri],
-                               offs, zbuf, col, eye_d)
+                               offs, zbuf, col, eye_d, world, normals)
         color = col.mean(axis=2)
         cov = np.isfinite(zbuf)
         nearest = np.argmin(zbuf, axis=2)
@@ -112,7 +114,7 @@ class GLWindowRaster(Renderer):
         return Frame(color=color[::-1].astype(F32).copy(), depth=depth[::-1].copy(),
                      aovs={"mask": cov.mean(axis=2)[::-1].astype(F32).copy()}, passes=["gl-window"])
 
-    def _triangle(self, scene, mesh, tri, v, win, zw, w, eye_z, offs, zbuf, col, eye_d) -> None:
+    def _triangle(self, scene, mesh, tri, v, win, zw, w, eye_z, offs, zbuf, col, eye_d, world, normals) -> None:
         h_px, w_px, n_s = zbuf.shape
         one = 1 << self.bits
         area = int((v[1, 0] - v[0, 0]) * (v[2, 1] - v[0, 1]) - (v[1, 1] - v[0, 1]) * (v[2, 0] - v[0, 0]))
@@ -149,6 +151,10 @@ class GLWindowRaster(Renderer):
         if mesh.material.kind == "vertex_color":
             vc = mesh.colors[tri].astype(F32)
             c = sum(q[i][..., None] * vc[i] for i in range(3)) / s[..., None]
+        elif mesh.material.kind == "blinn_phong":
+            pos = sum(q[i][..., None] * world[tri[i]] for i in range(3)) / s[..., None]
+            nrm = sum(q[i][..., None] * normals[tri[i]] for i in range(3))
+            c = _blinn_phong(scene, mesh.material, pos, nrm / np.linalg.norm(nrm, axis=-1, keepdims=True))
         else:
             c = np.broadcast_to(mesh.material.color.astype(F32), (*lam[0].shape, 3))
         # eye depth of the evaluation (the pixel center), as the suite's Frame defines it under MSAA
@@ -157,6 +163,39 @@ class GLWindowRaster(Renderer):
         zbuf[r, cc, si] = z[hit]
         col[r, cc, si] = np.broadcast_to(c, (*hit.shape, 3))[hit]
         eye_d[r, cc, si] = ez[hit]
+
+
+def _world(mesh) -> tuple[np.ndarray, np.ndarray | None]:
+    """World positions and unit world normals (a fragment shader's inputs; the suite's
+    vertex normals when the mesh has none)."""
+    from oracle.shading import vertex_normals
+    from oracle.transform import normal_matrix
+
+    hom = np.c_[mesh.positions, np.ones(len(mesh.positions))] @ mesh.model.T
+    if mesh.material.kind != "blinn_phong":
+        return hom[:, :3], None
+    if mesh.material.shading != "phong":
+        raise ValueError(f"gl-window: {mesh.material.shading} shading is not implemented")
+    n = mesh.normals if mesh.normals is not None else vertex_normals(mesh.positions, mesh.indices)
+    n = n @ normal_matrix(mesh.model).T
+    return hom[:, :3] / hom[:, 3:], n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+def _blinn_phong(scene: Scene, mat, pos: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """ka Ia + sum over point lights of kd (I / r^2) max(0, n.l) + ks (I / r^2) max(0, n.h)^p."""
+    out = np.broadcast_to(mat.ka * scene.ambient, pos.shape).copy()
+    v = scene.camera.eye - pos
+    v /= np.linalg.norm(v, axis=-1, keepdims=True)
+    for light in scene.lights:
+        to_l = light.position - pos
+        r2 = np.sum(to_l * to_l, axis=-1, keepdims=True)
+        l = to_l / np.sqrt(r2)
+        h = v + l
+        h /= np.linalg.norm(h, axis=-1, keepdims=True)
+        e = light.intensity / r2
+        out += mat.kd * e * np.maximum(0, np.sum(n * l, -1, keepdims=True))
+        out += mat.ks * e * np.maximum(0, np.sum(n * h, -1, keepdims=True)) ** mat.shininess
+    return out
 
 
 def _bary(win: np.ndarray, x: np.ndarray, y: np.ndarray) -> list[np.ndarray]:

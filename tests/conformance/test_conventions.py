@@ -230,10 +230,7 @@ def test_a_gl_convention_renderer_passes_coverage_without_flipping(tmp_path):
     html = (tmp_path / "index.html").read_text()
     assert "origin bottom-left, sample positions declared for 4 samples" in html
     assert "defaults, nothing declared" in html
-    assert res[("sphere_msaa4", gl)].verdict == "n/a"  # no Blinn-Phong; it has no coverage check either
     for sf in scenes:
-        if sf.name == "sphere_msaa4":
-            continue
         r = res[(sf.name, gl)]
         assert r.verdict == "pass", (sf.name, r.message)
         assert r.metrics["coverage_diff_px"] == 0  # jaggies_msaa4 checks it through max_abs 1e-6
@@ -246,6 +243,7 @@ def test_a_gl_convention_renderer_passes_coverage_without_flipping(tmp_path):
     for name in ["jaggies_msaa4", "siemens_star_msaa4", "slivers_msaa4", "zbuffer_interpenetrating_msaa4"]:
         r = res[(name, undeclared)]
         assert r.verdict == "fail" and r.metrics["coverage_diff_px"] > 0, name
+    assert res[("sphere_msaa4", undeclared)].metrics["coverage_diff_px"] > 0
     assert res[("triangle_coverage", undeclared)].verdict == "pass"  # float32 by default: the tie is allowed
 
 
