@@ -415,7 +415,7 @@ def test_anisotropic_filtering_is_applied(pgx, avail):
 
 def test_unsupported_features_are_refused_and_na(pgx, avail):
     """What WebGPU's sampler has no mode for (clamp_to_border, bicubic, EWA, anisotropic
-    with a nearest mag filter or a fractional maximum), ssaa, shadows and solid textures: render() raises
+    with a nearest mag filter or a fractional maximum), ssaa, ray-traced shadows and solid textures: render() raises
     ValueError naming the field; the scenes that need them are n/a by capability."""
     require(*avail)
     base = textured_quad(checker_texture())
@@ -429,7 +429,7 @@ def test_unsupported_features_are_refused_and_na(pgx, avail):
     for samples in ("ssaa4", "msaa8", "msaa2", "analytic"):
         with pytest.raises(ValueError, match="samples"):
             pgx.render(dataclasses.replace(base, samples=samples))
-    shadowed = (DirectionalLight([0, -1, -1], [1, 1, 1], shadow=Shadow()),)
+    shadowed = (DirectionalLight([0, -1, -1], [1, 1, 1], shadow=Shadow(method="ray")),)
     with pytest.raises(ValueError, match="shadow"):
         pgx.render(dataclasses.replace(base, lights=shadowed))
     lit = textured_quad(checker_texture(), kind="blinn_phong")
@@ -438,7 +438,7 @@ def test_unsupported_features_are_refused_and_na(pgx, avail):
     with pytest.raises(ValueError, match="solid"):
         pgx.render(dataclasses.replace(lit, meshes=(solid,)))
     for name, missing in (("texture_minification_ewa", ["texture.ewa"]), ("solid_texture_marble", ["solid_texture"]),
-                          ("jaggies_ssaa4", ["ssaa"]), ("shadow_acne", ["shadow_map"]),
+                          ("jaggies_ssaa4", ["ssaa"]), ("shadow_directional_exact", ["shadow.ray"]),
                           ("shadow_spot_exact", ["shadow.ray"])):
         assert pgx.missing(load_scene(name).scene.requires) == missing
 
@@ -491,9 +491,123 @@ def test_cube_envmap_differs_only_on_ties(pgx, avail):
     assert np.quantile(e[~tie], 0.999) < 2e-4
 
 
-# ---------------------------------------------------------------- 6. the canonical scenes
+# ---------------------------------------------------------------- 6. shadow maps
+def _unshadowed(scene: Scene) -> Scene:
+    return dataclasses.replace(scene, lights=tuple(dataclasses.replace(li, shadow=None) for li in scene.lights))
+
+
+def _shadow_test_scene(kind: str, shading: str, pcf: int, size: int = 96) -> Scene:
+    """A floor (a 16 x 16 grid at y = 0) and a floating quad at y = 1, light straight down
+    (directional: extent 4 over a 64^2 map; spot at y = 3, cutoff 45 degrees). The quad's
+    corners are multiples of 1/16, so its edges lie on texel boundaries and every texel
+    centre is half a texel from them: any correct map agrees with the oracle's."""
+    from oracle.primitives import grid
+
+    gp, gi, _ = grid(6.0, 6.0, 16)
+    quad = np.array([[-0.5, 1.0, -0.25], [0.75, 1.0, -0.25], [0.75, 1.0, 1.0], [-0.5, 1.0, 1.0]])
+    mat = Material(kind="blinn_phong", ka=[0.1, 0.1, 0.1], kd=[0.7, 0.6, 0.5], ks=[0.3, 0.3, 0.3],
+                   shininess=20.0, shading=shading)
+    meshes = (Mesh("floor", gp, gi, mat, normals=np.tile([0.0, 0.0, 1.0], (len(gp), 1)), model=rotate_x(-np.pi / 2)),
+              Mesh("quad", quad, np.array([[0, 1, 2], [0, 2, 3]]), mat, normals=np.tile([0.0, 1.0, 0.0], (4, 1))))
+    shadow = Shadow(size=64, constant_bias=0.002, slope_bias=1.5, pcf=pcf, near=0.5, far=8.0,
+                    extent=4.0, center=np.zeros(3), distance=4.0)
+    if kind == "directional":
+        light = DirectionalLight([0.0, -1.0, 0.0], [1.0, 1.0, 1.0], shadow=shadow)
+    else:
+        light = SpotLight([0.0, 3.0, 0.0], [0.0, 0.0, 0.0], [9.0, 9.0, 9.0], cutoff=np.pi / 4, shadow=shadow)
+    cam = Camera(eye=[0.4, 3.5, 4.0], target=[0.0, 0.0, 0.3], up=[0, 1, 0], fov_y=np.radians(50))
+    return Scene("shadow_test", size, size, cam, meshes, lights=(light,), ambient=[1.0, 1.0, 1.0],
+                 background=BACKGROUND)
+
+
+@pytest.mark.parametrize("pcf", [1, 3])
+@pytest.mark.parametrize("shading", ["phong", "gouraud", "flat"])
+@pytest.mark.parametrize("kind", ["directional", "spot"])
+def test_shadow_map_matches_the_oracle(pgx, avail, kind, shading, pcf):
+    """Seed "Shadow mapping": the adapter's shadow pass (shaders/shadow.wgsl) and mesh.wgsl's
+    lookup at the fragment, the vertex or the centroid. The shadow's effect (unshadowed
+    minus shadowed image) equals the oracle's up to float32 shading (measured max 1.1e-6; one
+    misclassified pixel would be off by the light's whole term), and so do the images
+    (max 1.0e-6 but for one flat-shaded floor pixel, 3.3e-4, the same without shadows: a
+    specular highlight at a centroid in float32); the shadow is really there (>= 300 px darker, 100 with Gouraud) and PCF 3 differs from 1 (not with flat
+    shading: the centroids are far from the shadow's edges)."""
+    require(*avail)
+    sc = _shadow_test_scene(kind, shading, pcf)
+    f, o = both(pgx, sc)
+    report(f"shadow {kind} {shading} pcf {pcf}", f, o)
+    assert f.passes == ["upload", "shadow_map:0:64", "forward", "resolve", "readback"]
+    assert mask_diff(f, o) == 0
+    lit, lit_o = pgx.render(_unshadowed(sc)), oracle_render(_unshadowed(sc))
+    effect = np.abs((lit.color - f.color).astype(np.float64) - (lit_o.color - o.color)).max(axis=-1)
+    e = color_err(f, o)
+    print(f"effect max {effect.max():.3g}, {np.count_nonzero(e > 2e-5)} px > 2e-5")
+    assert effect.max() < 2e-5
+    assert e.max() < 1e-3 and np.count_nonzero(e > 2e-5) <= 2
+    darker = (lit.color - f.color).max(axis=-1) > 0.02
+    assert darker.sum() >= (300 if shading != "gouraud" else 100)
+    if pcf == 3 and shading != "flat":
+        hard = pgx.render(dataclasses.replace(sc, lights=(dataclasses.replace(
+            sc.lights[0], shadow=dataclasses.replace(sc.lights[0].shadow, pcf=1)),)))
+        assert np.count_nonzero(np.abs(hard.color - f.color).max(axis=-1) > 0.02) >= 20
+
+
+def test_outside_the_map_is_lit(pgx, avail):
+    """oracle.shadow.shadow_map_visibility: points outside the light's frustum are lit. With
+    extent 0.625 most of the floor and part of the quad are outside the map; the images
+    still agree with the oracle, and fewer pixels are shadowed than with extent 4."""
+    require(*avail)
+    full = _shadow_test_scene("directional", "phong", 1)
+    light = full.lights[0]
+    sc = dataclasses.replace(full, lights=(dataclasses.replace(
+        light, shadow=dataclasses.replace(light.shadow, extent=0.625)),))
+    f, o = both(pgx, sc)
+    assert mask_diff(f, o) == 0
+    assert color_err(f, o).max() < 2e-5
+    lit = pgx.render(_unshadowed(sc))
+    darker = (lit.color - f.color).max(axis=-1) > 0.02
+    assert 50 <= darker.sum() < ((lit.color - pgx.render(full).color).max(axis=-1) > 0.02).sum()
+
+
+def test_two_shadowed_lights_use_two_layers(pgx, avail):
+    """Two shadowed lights (a directional one with a 64^2 map, a spot with 32^2): each its
+    own layer of the map texture, each map at the top left of its layer; the image agrees
+    with the oracle's (measured max abs 9.5e-7), in either light order."""
+    require(*avail)
+    sc = _shadow_test_scene("directional", "phong", 1)
+    spot = _shadow_test_scene("spot", "phong", 1).lights[0]
+    spot = dataclasses.replace(spot, shadow=dataclasses.replace(spot.shadow, size=32))
+    sc = dataclasses.replace(sc, lights=(sc.lights[0], spot))
+    f, o = both(pgx, sc)
+    report("two shadowed lights", f, o)
+    assert f.passes[:3] == ["upload", "shadow_map:0:64", "shadow_map:1:32"]
+    assert mask_diff(f, o) == 0
+    assert color_err(f, o).max() < 1e-4
+    swapped = dataclasses.replace(sc, lights=sc.lights[::-1])
+    assert color_err(pgx.render(swapped), oracle_render(swapped)).max() < 1e-4
+
+
+@pytest.mark.parametrize("name", ["shadow_acne", "shadow_directional_map", "shadow_map_resolution",
+                                  "shadow_peter_panning", "shadow_spot_map"])
+def test_library_shadow_scenes(pgx, avail, name):
+    """The five shadow-map scenes: measured 0 px of coverage, 0 px whose shadow differs from
+    the oracle's (shadowed: acne 6,860 px, directional 381, resolution 286, peter-panning
+    276, spot 497), max abs 7.8e-6 (float32 shading)."""
+    require(*avail)
+    sc = load_scene(name).scene
+    f, o = both(pgx, sc)
+    report(name, f, o)
+    assert mask_diff(f, o) == 0
+    dark_f = (pgx.render(_unshadowed(sc)).color - f.color).max(axis=-1) > 0.02
+    dark_o = (oracle_render(_unshadowed(sc)).color - o.color).max(axis=-1) > 0.02
+    print(f"shadowed px: oracle {int(dark_o.sum())}, pygfx {int(dark_f.sum())}, differing {int((dark_f != dark_o).sum())}")
+    assert dark_o.sum() > 200
+    assert np.count_nonzero(dark_f != dark_o) <= 1e-3 * dark_o.size
+    assert color_err(f, o).max() < 1e-4
+
+
+# ---------------------------------------------------------------- 7. the canonical scenes
 def test_library_scenes_drawn(pgx, avail):
-    """The adapter draws (is not n/a on) at least half of the canonical scenes: 57 of 70."""
+    """The adapter draws (is not n/a on) at least half of the canonical scenes: 62 of 70."""
     from conformance.scene import scene_names
 
     drawn = [n for n in scene_names() if not pgx.missing(load_scene(n).scene.requires)]
@@ -522,7 +636,7 @@ def test_far_from_origin_is_float32_precision(pgx, avail):
     assert mask_diff(g, q) == 0 and depth_rel_err(g, q) < 1e-5
 
 
-# ---------------------------------------------------------------- 7. availability, contract
+# ---------------------------------------------------------------- 8. availability, contract
 def test_availability_info_and_builtin(pgx, avail):
     """availability() creates pygfx's shared device on the Vulkan adapter (here llvmpipe
     (LLVM 15.0.6, 256 bits), Mesa 22.3.6); info() names versions and targets; the
@@ -605,7 +719,7 @@ def test_capabilities_are_the_tested_ones():
         "blinn_phong", "phong_shading", "gouraud_shading", "flat_shading", "msaa",
         "near_clip", "multiple_lights", "top_left_rule", "light.spot", "light.directional",
         "texture.nearest", "texture.bilinear", "texture.mipmap", "texture.anisotropic",
-        "ao_map", "normal_map", "bump", "envmap.latlong", "envmap.sphere", "envmap.cube"})
+        "ao_map", "normal_map", "bump", "envmap.latlong", "envmap.sphere", "envmap.cube", "shadow_map"})
 
 
 def test_frame_contract(pgx, avail):

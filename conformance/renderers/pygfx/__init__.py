@@ -15,9 +15,10 @@ sRGB, which has no MSAA, and whose output pass gamma-encodes: docs/RENDERERS.md)
   the scene's order.
 - Shaders: ``shaders/mesh.wgsl`` (the seed's Blinn-Phong at Phong, Gouraud and flat
   frequencies, unlit, vertex colors, point / spot / directional lights, the texture as
-  ``color`` or ``k_d``, AO, normal, bump and environment maps; linear output) and
-  ``shaders/resolve.wgsl`` (mean color and coverage, the nearest sample's eye depth),
-  with 1 or 4 samples.
+  ``color`` or ``k_d``, AO, normal, bump and environment maps, shadow-map lookups with
+  PCF; linear output), ``shaders/shadow.wgsl`` (each shadowed light's depth and slope
+  map) and ``shaders/resolve.wgsl`` (mean color and coverage, the nearest sample's eye
+  depth), with 1 or 4 samples.
 
 Modules: :mod:`.adapter` (the renderer: device, pipelines, passes, readback),
 :mod:`.scene_data` (the scene as uniform, storage and vertex arrays; what is refused),

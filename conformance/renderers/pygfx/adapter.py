@@ -17,14 +17,18 @@ import numpy as np
 from conformance.renderers.base import Renderer, RendererUnavailable
 from conformance.renderers.pygfx import textures
 from conformance.renderers.pygfx.scene_data import (
+    CLIP_DEPTH,
     VERTEX_ATTRIBUTES,
     VERTEX_FLOATS,
     check_scene,
+    f32,
     globals_uniform,
     index_array,
     lights_storage,
     object_uniform,
+    shadow_plan,
     vertex_array,
+    world_triangles,
 )
 from oracle.scene import Frame, Mesh, Scene
 
@@ -102,12 +106,14 @@ class PygfxRenderer(Renderer):
     # texture.*: WebGPU's own filters on rgba32float with the oracle's mip levels,
     # anisotropic as maxAnisotropy over trilinear; no bicubic or EWA (no such filters).
     # ao_map, normal_map, bump, envmap.*: mesh.wgsl mirrors oracle.pipeline's maps.
+    # shadow_map: shadow.wgsl's depth pass and mesh.wgsl's lookup (oracle.shadow's steps).
     capabilities: ClassVar[frozenset[str]] = frozenset({
         "coverage", "depth", "perspective", "orthographic", "vertex_color", "unlit",
         "blinn_phong", "phong_shading", "gouraud_shading", "flat_shading", "msaa",
         "near_clip", "multiple_lights", "top_left_rule", "light.spot", "light.directional",
         "texture.nearest", "texture.bilinear", "texture.mipmap", "texture.anisotropic",
         "ao_map", "normal_map", "bump", "envmap.latlong", "envmap.sphere", "envmap.cube",
+        "shadow_map",
     })
     #: What this renderer's raster and output are (docs/RENDERERS.md, pygfx): WebGPU's
     #: framebuffer y points down from the top-left; Vulkan's standard 4x sample positions
@@ -171,6 +177,8 @@ class PygfxRenderer(Renderer):
             return self._pipelines[key]
         if kind == "forward":
             p = self._forward_pipeline(device, samples)
+        elif kind == "shadow":
+            p = self._shadow_pipeline(device)
         else:
             p = self._resolve_pipeline(device, samples)
         self._pipelines[key] = p
@@ -191,6 +199,53 @@ class PygfxRenderer(Renderer):
             fragment={"module": module, "entry_point": "fs_main",
                       "targets": [{"format": _COLOR_FORMAT}, {"format": _EYE_FORMAT}]},
         )
+
+    @staticmethod
+    def _shadow_pipeline(device):
+        module = device.create_shader_module(code=(SHADER_DIR / "shadow.wgsl").read_text())
+        return device.create_render_pipeline(
+            layout="auto",
+            vertex={"module": module, "entry_point": "vs_shadow", "buffers": [
+                {"array_stride": 12, "attributes": [{"format": "float32x3", "offset": 0, "shader_location": 0}]}]},
+            primitive={"topology": "triangle-list", "cull_mode": "none"},
+            depth_stencil={"format": _DEPTH_FORMAT, "depth_write_enabled": True, "depth_compare": "less"},
+            fragment={"module": module, "entry_point": "fs_shadow", "targets": [{"format": "rg32float"}]},
+        )
+
+    def _shadow_maps(self, device, enc, scene: Scene):
+        """Step 1 of shadow mapping, one pass per light of ``shadow_plan`` into its layer of
+        an rg32float array texture (each map at the top-left N x N of its layer); a 1 x 1
+        layer without shadowed lights. Returns the texture."""
+        wgpu = _import_wgpu()
+        usage = wgpu.TextureUsage
+        plan = shadow_plan(scene)
+        side = max([size for _, _, size in plan], default=1)
+        maps = device.create_texture(size=(side, side, max(1, len(plan))), format="rg32float",
+                                     usage=usage.RENDER_ATTACHMENT | usage.TEXTURE_BINDING)
+        if not plan:
+            return maps
+        depth = device.create_texture(size=(side, side, 1), format=_DEPTH_FORMAT, usage=usage.RENDER_ATTACHMENT)
+        tris = world_triangles(scene)
+        vbuf = _buffer(device, tris, "VERTEX")
+        pipeline = self._pipeline(device, "shadow", 1)
+        for layer, (_, vp, size) in enumerate(plan):
+            group = device.create_bind_group(layout=pipeline.get_bind_group_layout(0), entries=[
+                {"binding": 0, "resource": {"buffer": _buffer(device, f32((CLIP_DEPTH @ vp).T.ravel()), "UNIFORM")}}])
+            view = maps.create_view(dimension="2d", base_array_layer=layer, array_layer_count=1)
+            rp = enc.begin_render_pass(
+                color_attachments=[{"view": view, "load_op": "clear", "store_op": "store",
+                                    "clear_value": (1.0, 0.0, 0.0, 0.0)}],
+                depth_stencil_attachment={"view": depth.create_view(), "depth_load_op": "clear",
+                                          "depth_store_op": "store", "depth_clear_value": 1.0})
+            rp.set_viewport(0, 0, size, size, 0.0, 1.0)
+            rp.set_scissor_rect(0, 0, size, size)
+            rp.set_pipeline(pipeline)
+            rp.set_bind_group(0, group)
+            rp.set_vertex_buffer(0, vbuf)
+            if len(tris):
+                rp.draw(len(tris))
+            rp.end()
+        return maps
 
     @staticmethod
     def _resolve_pipeline(device, samples: int):
@@ -227,7 +282,8 @@ class PygfxRenderer(Renderer):
             color=np.ascontiguousarray(color[..., :3], dtype=np.float32),
             depth=depth,
             aovs={"mask": np.ascontiguousarray(color[..., 3], dtype=np.float32)},
-            passes=["upload", "forward", "resolve", "readback"],
+            passes=["upload", *(f"shadow_map:{i}:{size}" for i, _, size in shadow_plan(scene)),
+                    "forward", "resolve", "readback"],
         )
 
     def _draw(self, device, scene: Scene, samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -245,12 +301,14 @@ class PygfxRenderer(Renderer):
                                 target("rgba32float", 1, usage.COPY_SRC))
         forward = self._pipeline(device, "forward", samples)
         bg = [float(c) for c in scene.background]
+        enc = device.create_command_encoder()
+        shadow_maps = self._shadow_maps(device, enc, scene)
         globals_group = device.create_bind_group(layout=forward.get_bind_group_layout(0), entries=[
             {"binding": 0, "resource": {"buffer": _buffer(device, globals_uniform(scene), "UNIFORM")}},
             {"binding": 1, "resource": {"buffer": _buffer(device, lights_storage(scene), "STORAGE")}},
+            {"binding": 2, "resource": shadow_maps.create_view(dimension="2d-array")},
         ])
         draws = [self._mesh_draw(device, forward, mesh) for mesh in scene.meshes if len(mesh.indices)]
-        enc = device.create_command_encoder()
         rp = enc.begin_render_pass(
             color_attachments=[
                 {"view": color_t.create_view(), "load_op": "clear", "store_op": "store",

@@ -66,9 +66,20 @@ def globals_uniform(scene: Scene) -> np.ndarray:
     return data
 
 
+def shadow_plan(scene: Scene) -> list[tuple[int, np.ndarray, int]]:
+    """(light index, the oracle's light view-projection, shadow.size) of each light with a
+    shadow map, in light order; layer L of the map texture is the L-th of them."""
+    from oracle.lighting import light_matrix
+
+    return [(i, light_matrix(light), light.shadow.size) for i, light in enumerate(scene.lights)
+            if light.shadow is not None and light.shadow.method == "map"]
+
+
 def lights_storage(scene: Scene) -> np.ndarray:
     """The ``lights`` array (at least one entry: a binding may not be empty)."""
-    out = np.zeros((max(1, len(scene.lights)), 16), dtype=np.float32)
+    out = np.zeros((max(1, len(scene.lights)), 36), dtype=np.float32)
+    ints = out.view(np.int32)
+    layers = {i: (layer, vp) for layer, (i, vp, _) in enumerate(shadow_plan(scene))}
     for i, light in enumerate(scene.lights):
         if isinstance(light, SpotLight):
             kind, axis, cos = LIGHT_SPOT, light.axis, float(np.cos(light.cutoff))
@@ -78,9 +89,25 @@ def lights_storage(scene: Scene) -> np.ndarray:
             kind, axis, cos = LIGHT_POINT, np.zeros(3), 0.0
         pos = np.zeros(3) if isinstance(light, DirectionalLight) else light.position
         out[i, 0:12] = [*_vec4(pos, 1.0), *_vec4(light.intensity), *_vec4(axis)]
-        out[i, 12:13].view(np.uint32)[0] = kind
-        out[i, 13] = cos
+        ints[i, 28] = kind
+        out[i, 29] = cos
+        ints[i, 30] = -1
+        if i in layers:
+            layer, vp = layers[i]
+            sh = light.shadow
+            out[i, 12:28] = f32(vp.T.ravel())
+            ints[i, 30:33] = [layer, sh.size, sh.pcf]
+            out[i, 33:35] = [sh.constant_bias, sh.slope_bias]
     return out
+
+
+def world_triangles(scene: Scene) -> np.ndarray:
+    """Every mesh's triangles in world space (float64 transform), float32 (T * 3, 3)."""
+    tris = []
+    for mesh in scene.meshes:
+        hom = np.concatenate([mesh.positions, np.ones((len(mesh.positions), 1))], axis=1) @ mesh.model.T
+        tris.append((hom[:, :3] / hom[:, 3:])[mesh.indices].reshape(-1, 3))
+    return f32(np.concatenate(tris) if tris else np.zeros((0, 3)))
 
 
 def object_uniform(mesh: Mesh) -> np.ndarray:
@@ -189,9 +216,12 @@ def check_scene(scene: Scene, max_side: int) -> int:
         raise ValueError(f"scene {scene.name!r}: width x height {scene.width}x{scene.height} is beyond this "
                          f"device's max-texture-dimension-2d {max_side}")
     for light in scene.lights:
-        if light.shadow is not None:
+        if light.shadow is not None and light.shadow.method != "map":
             raise ValueError(f"scene {scene.name!r}: shadows (method {light.shadow.method!r}) are not rendered "
-                             "by the pygfx adapter")
+                             "by the pygfx adapter (it has shadow maps, method 'map')")
+        if light.shadow is not None and light.shadow.size > max_side:
+            raise ValueError(f"scene {scene.name!r}: shadow.size {light.shadow.size} is beyond this device's "
+                             f"max-texture-dimension-2d {max_side}")
     for mesh in scene.meshes:
         m = mesh.material
         if m.solid is not None:

@@ -46,18 +46,30 @@ struct Object {
     pad1: u32,
 };
 
+// Shadow maps (oracle.shadow, seed "Shadow mapping", step 2): light i casts a mapped
+// shadow iff shadow_layer >= 0; shadow_vp is the oracle's light view-projection
+// (oracle.lighting.light_matrix: NDC z +1 at near), the map an N x N region at the top
+// left of layer shadow_layer of shadow_maps (rg32float: r the window depth from the
+// light, cleared to 1, g the winning triangle's depth slope m per texel, cleared to 0),
+// texel (x, y) with y up at row N - 1 - y.
 struct Light {
     position: vec4f,
     intensity: vec4f,
     axis: vec4f,
+    shadow_vp: mat4x4f,
     kind: u32,
     cos_cutoff: f32,
+    shadow_layer: i32,
+    shadow_size: i32,
+    shadow_pcf: i32,
+    bias_constant: f32,
+    bias_slope: f32,
     pad0: f32,
-    pad1: f32,
 };
 
 @group(0) @binding(0) var<uniform> g: Globals;
 @group(0) @binding(1) var<storage, read> lights: array<Light>;
+@group(0) @binding(2) var shadow_maps: texture_2d_array<f32>;
 @group(1) @binding(0) var<uniform> obj: Object;
 // Material.texture: rgba32float, the oracle's own mip levels, rows uploaded bottom first
 // (uv (0, 0) is the image's bottom-left), the texture's filters and wrap mode; a 1 x 1
@@ -140,7 +152,8 @@ fn incident(i: u32, x: vec3f) -> Incident {
 }
 
 // Seed "Blinn-Phong Reflection Model", summed over the lights:
-// L = occlusion ka Ia + sum (kd E max(0, n.l) + ks E max(0, n.h)^p), h = normalize(v + l),
+// L = occlusion ka Ia + sum V (kd E max(0, n.l) + ks E max(0, n.h)^p), V = shadow_visibility,
+// h = normalize(v + l),
 // v = normalize(eye - x); no n.l gate on the specular term unless specular_gate is set
 // (OpenGL fixed-function lighting's gate); 0^0 = 1 as NumPy's (WGSL's pow(0, 0) is
 // undefined).
@@ -161,9 +174,57 @@ fn blinn_phong(x: vec3f, n: vec3f, kd: vec3f, occlusion: f32) -> vec3f {
         if obj.specular_gate != 0u && !(n_dot_l > 0.0) {
             s = 0.0;
         }
-        radiance += kd * inc.e * max(0.0, n_dot_l) + obj.ks.rgb * inc.e * s;
+        // oracle.pipeline: (diffuse + specular) times the visibility
+        radiance += (kd * inc.e * max(0.0, n_dot_l) + obj.ks.rgb * inc.e * s) * shadow_visibility(i, x);
     }
     return radiance;
+}
+
+// oracle.shadow.shadow_map_visibility: the fraction of light i reaching x (1 = lit).
+// Project x to the light's window (x_w = (x_ndc + 1) N / 2, y_w likewise, d = (1 - z_ndc)
+// / 2); a point behind the light (w <= 0), outside [0, N)^2 or outside 0 <= d <= 1 is
+// lit. Otherwise PCF over the k x k texels from floor(x_w - (k - 1) / 2), each index
+// clamped to the map: a tap passes iff d <= map + bias, bias = constant + slope_factor *
+// m (GL 4.6 eq. 14.13, m the tap's slope; the slope term only with a nonzero factor,
+// oracle.shadow.depth_bias).
+fn shadow_visibility(i: u32, x: vec3f) -> f32 {
+    let light = lights[i];
+    if light.shadow_layer < 0 {
+        return 1.0;
+    }
+    let c = light.shadow_vp * vec4f(x, 1.0);
+    if !(c.w > 0.0) {
+        return 1.0;
+    }
+    let ndc = c.xyz / c.w;
+    let n = light.shadow_size;
+    let fn_ = f32(n);
+    let xw = (ndc.x + 1.0) * 0.5 * fn_;
+    let yw = (ndc.y + 1.0) * 0.5 * fn_;
+    let d = (1.0 - ndc.z) * 0.5;
+    if !(xw >= 0.0 && xw < fn_ && yw >= 0.0 && yw < fn_ && d >= 0.0 && d <= 1.0) {
+        return 1.0;
+    }
+    let k = light.shadow_pcf;
+    let half_k = 0.5 * f32(k - 1);
+    let i0 = i32(floor(xw - half_k));
+    let j0 = i32(floor(yw - half_k));
+    var lit = 0.0;
+    for (var dj = 0; dj < k; dj++) {
+        for (var di = 0; di < k; di++) {
+            let ti = clamp(i0 + di, 0, n - 1);
+            let tj = clamp(j0 + dj, 0, n - 1);
+            let texel = textureLoad(shadow_maps, vec2i(ti, n - 1 - tj), light.shadow_layer, 0).rg;
+            var b = light.bias_constant;
+            if light.bias_slope != 0.0 {
+                b += light.bias_slope * texel.g;
+            }
+            if d <= texel.r + b {
+                lit += 1.0;
+            }
+        }
+    }
+    return lit / f32(k * k);
 }
 
 // sum E max(0, n.l): flat shading with a texture lights the face once at its centroid
@@ -172,7 +233,7 @@ fn diffuse_irradiance(x: vec3f, n: vec3f) -> vec3f {
     var irradiance = vec3f(0.0);
     for (var i = 0u; i < g.n_lights; i++) {
         let inc = incident(i, x);
-        irradiance += inc.e * max(0.0, dot(n, inc.l));
+        irradiance += inc.e * max(0.0, dot(n, inc.l)) * shadow_visibility(i, x);
     }
     return irradiance;
 }
