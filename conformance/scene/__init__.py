@@ -652,6 +652,9 @@ def parse_scene(text: str, source: str = "<string>", name: str | None = None) ->
     meshes = tuple(_mesh(m, materials, texs, v, f"meshes[{i}]", Path(source)) for i, m in enumerate(d["meshes"]))
     lights = tuple(_light(lt, v, f"lights[{i}]") for i, lt in enumerate(d["lights"]))
     img = d["image"]
+    if "(" in str(img["samples"]):  # explicit positions are what a renderer declares, not a scene
+        raise v.fail("image.samples", f"must be point, analytic, msaaN or ssaaK, got {img['samples']!r} "
+                     "(a renderer's own sample positions are declared by the renderer: docs/CANDIDATES.md)")
     try:
         scene = osc.Scene(name=name, width=img["width"], height=img["height"], camera=camera,
                           meshes=meshes, lights=lights, ambient=d["ambient"], background=d["background"],

@@ -305,3 +305,13 @@ def test_float64_declared_keeps_exact_scenes_exact():
     v, m, th, _ = judge(sf, "oracle", render(sf.scene), g[0], conv)
     assert v == "pass" and th["max_abs"]["max"] == 1e-6 and th["coverage_diff_px"]["max"] == 0
     assert m["coverage_either_way_px"] == 0
+
+
+def test_a_scene_file_cannot_carry_a_renderers_own_sample_positions():
+    from scene_text import minimal_scene
+
+    from conformance.scene import SceneError
+
+    text = minimal_scene(16).replace("height = 16", 'height = 16\nsamples = "msaa1(0.5 0.5)"')
+    with pytest.raises(SceneError, match=r"field 'image.samples'.*msaaN or ssaaK.*declared by the renderer"):
+        parse_scene(text)
