@@ -63,9 +63,18 @@ def _writable_dir(text: str, option: str, files: tuple[str, ...] = ()) -> Path:
 
 
 def _scenes(args) -> list:
+    """The selected scenes, loaded under a render's memory and time limits
+    (:mod:`conformance.runner.limits`): a scene that exhausts them is a usage error."""
+    from conformance.runner.limits import LimitExceeded, limited
+
+    t = getattr(args, "timeout", None)
+    t = t if isinstance(t, float) and 0 < t < float("inf") else 120.0
     try:
-        return select_scenes(args.scene)
+        with limited("loading the scenes", t):
+            return select_scenes(args.scene)
     except SceneError as e:
+        raise UsageError(str(e)) from None
+    except LimitExceeded as e:
         raise UsageError(str(e)) from None
 
 

@@ -150,16 +150,26 @@ def reference_for(sf: SceneFile, ref: tuple[Frame, str], conv: conventions.Conve
     return out
 
 
-def reference(sf: SceneFile) -> tuple[Frame | None, str]:
+def reference(sf: SceneFile, timeout: float | None = None) -> tuple[Frame | None, str]:
     """What a scene is judged against: its golden, else a live oracle render (and why).
 
     ``(None, message)`` when the golden fails its sha256 or its pin
-    (:class:`conformance.golden.GoldenError`): every pair of the scene is then ``error``
-    with that message, never judged against a stand-in."""
+    (:class:`conformance.golden.GoldenError`), or when the live render goes past a
+    render's memory or time limit (``timeout``: the run's, default the worker's;
+    :mod:`conformance.runner.limits`): every pair of the scene is then ``error`` with that
+    message, never judged against a stand-in."""
+    from conformance.runner.limits import LimitExceeded, limited
+    from conformance.runner.worker import DEFAULT_TIMEOUT_S
+
     try:
         g, why = golden.load_golden(sf)
     except golden.GoldenError as e:
         return None, str(e)
     if g is None:
-        return oracle_render(sf.scene), f"live oracle render ({why})"
+        try:
+            with limited(f"the reference render of {sf.name}", DEFAULT_TIMEOUT_S if timeout is None else timeout):
+                live = oracle_render(sf.scene)
+        except LimitExceeded as e:
+            return None, f"no reference: {e}"
+        return live, f"live oracle render ({why})"
     return g, "golden (unpinned: a custom GFX_ORACLE_GOLDEN_DIR)" if why == "unpinned" else "golden"

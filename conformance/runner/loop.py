@@ -78,7 +78,7 @@ def run(scenes: list[SceneFile], renderers: list[str], out: Path, jobs: int = 1,
     todo = [(sf, r) for r in renderers for sf in scenes if (sf.name, r) not in done]
     refs: dict[str, tuple[Frame, str]] = {}
     for sf in scenes:
-        refs[sf.name] = reference(sf)
+        refs[sf.name] = reference(sf, timeout)
         save_frame(out, sf.name, "golden", refs[sf.name][0])
     tmp = results_path.with_suffix(".jsonl.tmp")
     tmp.write_text("".join(r.to_json() + "\n" for r in done.values()))
