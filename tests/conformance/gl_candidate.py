@@ -232,6 +232,28 @@ class Unorm8Oracle(Renderer):
         return Frame(color=q, depth=f.depth, aovs={"mask": f.aovs["mask"]}, passes=[*f.passes, "unorm8"])
 
 
+class FormatOracle(Unorm8Oracle):
+    """The oracle read back through a render target of ``fmt`` (sRGB-encoded 8 bits or
+    half floats), declaring it; conversions written out here (IEC 61966-2-1, IEEE 754)."""
+
+    fmt = "srgb8"
+
+    def __init__(self, fmt: str = "srgb8") -> None:
+        self.fmt = fmt
+        self.conventions = {"color_format": fmt, "vertex_precision": "float64"}
+
+    def render(self, scene: Scene) -> Frame:
+        f = self.frame(scene)
+        c = np.clip(f.color.astype(np.float64), 0, 1) if self.fmt == "srgb8" else f.color.astype(np.float64)
+        if self.fmt == "srgb8":
+            e = np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055)
+            e = np.rint(e * 255) / 255
+            q = np.where(e <= 0.04045, e / 12.92, ((e + 0.055) / 1.055) ** 2.4)
+        else:
+            q = c.astype(np.float16).astype(np.float64)
+        return Frame(color=q.astype(F32), depth=f.depth, aovs={"mask": f.aovs["mask"]}, passes=[*f.passes, self.fmt])
+
+
 class Unorm8Undeclared(Unorm8Oracle):
     """The same 8-bit frames, declaring nothing (float32 is assumed)."""
 

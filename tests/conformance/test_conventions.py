@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from gl_candidate import (
+    FormatOracle,
     GLWindowRaster,
     Unorm8Oracle,
     Unorm8PhongReflection,
@@ -280,6 +281,20 @@ def test_an_unorm8_renderer_is_judged_on_real_differences(name):
     if name == "sphere_blinn_phong":
         vb, _, _, msgb = judge(sf, "unorm8-phong", Unorm8PhongReflection().render(sf.scene), g[0], conv)
         assert vb == "fail", "a real bug under unorm8 must still fail"
+
+
+@pytest.mark.parametrize("fmt", ["srgb8", "float16"])
+def test_srgb8_and_float16_renderers_pass_where_only_rounding_differs(fmt):
+    undeclared = []
+    for name in ["sphere_blinn_phong", "barycentric_colors", "triangle_coverage"]:
+        sf = load_scene(name)
+        g = reference(sf)
+        r = FormatOracle(fmt)
+        frame = r.render(sf.scene)
+        v, m, th, msg = judge(sf, f"{fmt}-oracle", frame, g[0], C.parse(r.conventions))
+        assert v == "pass", (name, msg)
+        undeclared.append(judge(sf, f"{fmt}-undeclared", frame, g[0], C.DEFAULT)[0])
+    assert "fail" in undeclared, fmt  # the rounding alone fails float32 thresholds somewhere
 
 
 def test_color_steps_have_their_closed_forms():
