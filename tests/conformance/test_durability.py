@@ -127,13 +127,18 @@ def test_oracle_output_is_bit_identical_across_processes(tmp_path):
         assert len(digests) == 1
 
 
-@pytest.mark.parametrize("name", ["<script>alert(1)</script>", "x; touch /tmp/gfx_pwned", "../../escape"])
+@pytest.mark.parametrize("name", ["<script>alert(1)</script>", "x; touch /tmp/gfx_pwned", "../../escape",
+                                  "<img src=x onerror=alert(1)>", "x; touch gfx_pwned", ".hidden", "a\\b"])
 def test_hostile_scene_names_stay_inside_the_output_folder(name, tmp_path):
-    from conformance.scene import parse_scene
+    from conformance.scene import SceneError, parse_scene
 
     text = (ROOT / "conformance/scenes/triangle_coverage.toml").read_text()
+    if any(x in name for x in ("/", "\\", "..")) or name.startswith("."):  # could leave a folder: refused at load
+        with pytest.raises(SceneError, match="field 'name'"):
+            parse_scene(f'name = {json.dumps(name)}\n' + text, str(tmp_path / "s.toml"))
+        return
     sf = parse_scene(f'name = {json.dumps(name)}\n' + text, str(tmp_path / "s.toml"))
     runner.run([sf], ["oracle"], tmp_path / "out")
     made = [p.resolve() for p in (tmp_path / "out").rglob("*")]
     assert all(str(p).startswith(str((tmp_path / "out").resolve())) for p in made)
-    assert not Path("/tmp/gfx_pwned").exists()
+    assert not Path("/tmp/gfx_pwned").exists() and not Path("gfx_pwned").exists()
