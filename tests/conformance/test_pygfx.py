@@ -415,7 +415,9 @@ def test_anisotropic_filtering_is_applied(pgx, avail):
 
 def test_unsupported_features_are_refused_and_na(pgx, avail):
     """What WebGPU's sampler has no mode for (clamp_to_border, bicubic, EWA, anisotropic
-    with a nearest mag filter or a fractional maximum), ssaa, ray-traced shadows and solid textures: render() raises
+    with a nearest mag filter or a fractional maximum), sample counts lavapipe lacks, ssaa3
+    (its grid is not exact in 8 subpixel bits), analytic coverage, ray-traced shadows and
+    solid textures: render() raises
     ValueError naming the field; the scenes that need them are n/a by capability."""
     require(*avail)
     base = textured_quad(checker_texture())
@@ -426,7 +428,7 @@ def test_unsupported_features_are_refused_and_na(pgx, avail):
         mesh = dataclasses.replace(m, material=dataclasses.replace(m.material, texture=checker_texture(**kw)))
         with pytest.raises(ValueError, match=word):
             pgx.render(dataclasses.replace(base, meshes=(mesh,)))
-    for samples in ("ssaa4", "msaa8", "msaa2", "analytic"):
+    for samples in ("ssaa3", "msaa8", "msaa2", "analytic"):
         with pytest.raises(ValueError, match="samples"):
             pgx.render(dataclasses.replace(base, samples=samples))
     shadowed = (DirectionalLight([0, -1, -1], [1, 1, 1], shadow=Shadow(method="ray")),)
@@ -438,7 +440,7 @@ def test_unsupported_features_are_refused_and_na(pgx, avail):
     with pytest.raises(ValueError, match="solid"):
         pgx.render(dataclasses.replace(lit, meshes=(solid,)))
     for name, missing in (("texture_minification_ewa", ["texture.ewa"]), ("solid_texture_marble", ["solid_texture"]),
-                          ("jaggies_ssaa4", ["ssaa"]), ("shadow_directional_exact", ["shadow.ray"]),
+                          ("jaggies_analytic", ["analytic"]), ("shadow_directional_exact", ["shadow.ray"]),
                           ("shadow_spot_exact", ["shadow.ray"])):
         assert pgx.missing(load_scene(name).scene.requires) == missing
 
@@ -605,9 +607,56 @@ def test_library_shadow_scenes(pgx, avail, name):
     assert color_err(f, o).max() < 1e-4
 
 
-# ---------------------------------------------------------------- 7. the canonical scenes
+# ---------------------------------------------------------------- 7. supersampling
+@pytest.mark.parametrize("samples", ["ssaa2", "ssaa4", "ssaa8"])
+def test_ssaa_is_the_oracles_ordered_grid(pgx, avail, samples, monkeypatch):
+    """ssaaK: K-times larger point sampling (large pixel centres at the ordered grid's
+    (i + 1/2) / K), vertices rounded to the oracle's 1/256 output pixel in mesh.wgsl, box
+    average, depth and eye depth of the nearest sample. On the RGB cube: 0 px of coverage
+    (measured; without the rounding, the monkeypatched run below, 1, 3 and 13 px differ by
+    a sample for K = 2, 4, 8), max abs color 1.6e-4 and depth rel 5.1e-5, 5.1e-5, 2.8e-4
+    (attributes interpolate on the rounded triangle, the oracle's on the exact one); the
+    mask takes fractional values. The same numbers as the pyrender adapter's."""
+    require(*avail)
+    from conformance.renderers.pygfx import adapter
+
+    scene = Scene("rgb_cube", 96, 64, CUBE_CAMERA, (rgb_cube_mesh(CUBE_MODEL),), samples=samples)
+    f, o = both(pgx, scene)
+    report(f"cube {samples}", f, o)
+    k = int(samples[4:])
+    assert f.passes == ["upload", "forward", "resolve", "readback", f"downsample:{k}x{k}"]
+    assert mask_diff(f, o) == 0
+    frac = (f.aovs["mask"] > 0) & (f.aovs["mask"] < 1)
+    assert frac.sum() > 80
+    assert set(np.unique(f.aovs["mask"] * k * k)) <= set(range(k * k + 1))
+    assert color_err(f, o).max() < 1e-3
+    assert np.array_equal(np.isinf(f.depth), np.isinf(o.depth))
+    assert depth_rel_err(f, o) < 1e-3
+    original = adapter.globals_uniform
+
+    def unsnapped(sc, grid=1):
+        data = original(sc, grid)
+        data[41] = 0.0
+        return data
+
+    monkeypatch.setattr(adapter, "globals_uniform", unsnapped)
+    n = mask_diff(pgx.render(scene), o)
+    print(f"without the rounding: {n} px")
+    assert n > 0
+
+
+def test_jaggies_ssaa4_scene(pgx, avail):
+    """The library's jaggies_ssaa4 (unlit, max_abs 1e-6 for every renderer): measured 0."""
+    require(*avail)
+    f, o = both(pgx, load_scene("jaggies_ssaa4").scene)
+    assert mask_diff(f, o) == 0
+    assert color_err(f, o).max() <= 1e-6
+    assert len(np.unique(f.color[..., 0])) > 10  # intermediate values along the edge
+
+
+# ---------------------------------------------------------------- 8. the canonical scenes
 def test_library_scenes_drawn(pgx, avail):
-    """The adapter draws (is not n/a on) at least half of the canonical scenes: 62 of 70."""
+    """The adapter draws (is not n/a on) at least half of the canonical scenes: 63 of 70."""
     from conformance.scene import scene_names
 
     drawn = [n for n in scene_names() if not pgx.missing(load_scene(n).scene.requires)]
@@ -636,7 +685,7 @@ def test_far_from_origin_is_float32_precision(pgx, avail):
     assert mask_diff(g, q) == 0 and depth_rel_err(g, q) < 1e-5
 
 
-# ---------------------------------------------------------------- 8. availability, contract
+# ---------------------------------------------------------------- 9. availability, contract
 def test_availability_info_and_builtin(pgx, avail):
     """availability() creates pygfx's shared device on the Vulkan adapter (here llvmpipe
     (LLVM 15.0.6, 256 bits), Mesa 22.3.6); info() names versions and targets; the
@@ -719,7 +768,7 @@ def test_capabilities_are_the_tested_ones():
         "blinn_phong", "phong_shading", "gouraud_shading", "flat_shading", "msaa",
         "near_clip", "multiple_lights", "top_left_rule", "light.spot", "light.directional",
         "texture.nearest", "texture.bilinear", "texture.mipmap", "texture.anisotropic",
-        "ao_map", "normal_map", "bump", "envmap.latlong", "envmap.sphere", "envmap.cube", "shadow_map"})
+        "ao_map", "normal_map", "bump", "envmap.latlong", "envmap.sphere", "envmap.cube", "shadow_map", "ssaa"})
 
 
 def test_frame_contract(pgx, avail):

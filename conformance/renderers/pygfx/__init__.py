@@ -18,7 +18,8 @@ sRGB, which has no MSAA, and whose output pass gamma-encodes: docs/RENDERERS.md)
   ``color`` or ``k_d``, AO, normal, bump and environment maps, shadow-map lookups with
   PCF; linear output), ``shaders/shadow.wgsl`` (each shadowed light's depth and slope
   map) and ``shaders/resolve.wgsl`` (mean color and coverage, the nearest sample's eye
-  depth), with 1 or 4 samples.
+  depth), with 1 or 4 samples; ssaaK as a K-times larger render on the oracle's snap
+  grid, box-averaged.
 
 Modules: :mod:`.adapter` (the renderer: device, pipelines, passes, readback),
 :mod:`.scene_data` (the scene as uniform, storage and vertex arrays; what is refused),

@@ -20,6 +20,7 @@ from conformance.renderers.pygfx.scene_data import (
     CLIP_DEPTH,
     VERTEX_ATTRIBUTES,
     VERTEX_FLOATS,
+    box_downsample,
     check_scene,
     f32,
     globals_uniform,
@@ -107,13 +108,14 @@ class PygfxRenderer(Renderer):
     # anisotropic as maxAnisotropy over trilinear; no bicubic or EWA (no such filters).
     # ao_map, normal_map, bump, envmap.*: mesh.wgsl mirrors oracle.pipeline's maps.
     # shadow_map: shadow.wgsl's depth pass and mesh.wgsl's lookup (oracle.shadow's steps).
+    # ssaa: K-times larger point sampling on the oracle's snap grid, box-averaged.
     capabilities: ClassVar[frozenset[str]] = frozenset({
         "coverage", "depth", "perspective", "orthographic", "vertex_color", "unlit",
         "blinn_phong", "phong_shading", "gouraud_shading", "flat_shading", "msaa",
         "near_clip", "multiple_lights", "top_left_rule", "light.spot", "light.directional",
         "texture.nearest", "texture.bilinear", "texture.mipmap", "texture.anisotropic",
         "ao_map", "normal_map", "bump", "envmap.latlong", "envmap.sphere", "envmap.cube",
-        "shadow_map",
+        "shadow_map", "ssaa",
     })
     #: What this renderer's raster and output are (docs/RENDERERS.md, pygfx): WebGPU's
     #: framebuffer y points down from the top-left; Vulkan's standard 4x sample positions
@@ -271,10 +273,12 @@ class PygfxRenderer(Renderer):
         if not ok:
             raise RendererUnavailable(why)
         device = _device()
-        samples = check_scene(scene, int(device.limits["max-texture-dimension-2d"]))
+        samples, grid = check_scene(scene, int(device.limits["max-texture-dimension-2d"]))
         t0 = time.perf_counter()
         with _LOCK:
-            color, eye_depth, window = self._draw(device, scene, samples)
+            color, eye_depth, window = self._draw(device, scene, samples, grid)
+        if grid > 1:
+            color, eye_depth, window = box_downsample(color, eye_depth, window, grid)
         t1 = time.perf_counter()
         self.last_timings = {"gpu": t1 - t0}
         depth = np.where(window >= 1.0, np.float32(np.inf), eye_depth).astype(np.float32)
@@ -283,13 +287,13 @@ class PygfxRenderer(Renderer):
             depth=depth,
             aovs={"mask": np.ascontiguousarray(color[..., 3], dtype=np.float32)},
             passes=["upload", *(f"shadow_map:{i}:{size}" for i, _, size in shadow_plan(scene)),
-                    "forward", "resolve", "readback"],
+                    "forward", "resolve", "readback", *([f"downsample:{grid}x{grid}"] if grid > 1 else [])],
         )
 
-    def _draw(self, device, scene: Scene, samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _draw(self, device, scene: Scene, samples: int, grid: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         wgpu = _import_wgpu()
         usage = wgpu.TextureUsage
-        w, h = scene.width, scene.height
+        w, h = scene.width * grid, scene.height * grid
 
         def target(fmt: str, n: int, extra: int = 0):
             return device.create_texture(size=(w, h, 1), format=fmt, sample_count=n,
@@ -304,7 +308,7 @@ class PygfxRenderer(Renderer):
         enc = device.create_command_encoder()
         shadow_maps = self._shadow_maps(device, enc, scene)
         globals_group = device.create_bind_group(layout=forward.get_bind_group_layout(0), entries=[
-            {"binding": 0, "resource": {"buffer": _buffer(device, globals_uniform(scene), "UNIFORM")}},
+            {"binding": 0, "resource": {"buffer": _buffer(device, globals_uniform(scene, grid), "UNIFORM")}},
             {"binding": 1, "resource": {"buffer": _buffer(device, lights_storage(scene), "STORAGE")}},
             {"binding": 2, "resource": shadow_maps.create_view(dimension="2d-array")},
         ])

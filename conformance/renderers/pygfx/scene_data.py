@@ -53,8 +53,9 @@ def _vec4(v, w: float = 0.0) -> list[float]:
     return [*v[:3].tolist(), w]
 
 
-def globals_uniform(scene: Scene) -> np.ndarray:
-    """``Globals``: CLIP_DEPTH P V and V (float64, then float32), the eye, I_a, the light count."""
+def globals_uniform(scene: Scene, grid: int = 1) -> np.ndarray:
+    """``Globals``: CLIP_DEPTH P V and V (float64, then float32), the eye, I_a, the light
+    count, and for ssaa (``grid`` K > 1) the snap step K / 2^bits and the target's size."""
     view = scene.camera.view()
     vp = CLIP_DEPTH @ scene.camera.projection(scene.aspect) @ view
     data = np.zeros(44, dtype=np.float32)
@@ -63,6 +64,8 @@ def globals_uniform(scene: Scene) -> np.ndarray:
     data[32:36] = _vec4(scene.camera.eye, 1.0)
     data[36:40] = _vec4(scene.ambient)
     data[40:44].view(np.uint32)[0] = len(scene.lights)
+    data[41] = grid / float(1 << scene.subpixel_bits) if grid > 1 else 0.0
+    data[42:44] = [scene.width * grid, scene.height * grid]
     return data
 
 
@@ -201,20 +204,27 @@ def _check_map(where: str, t, max_side: int) -> None:
                          f"max-texture-dimension-2d {max_side}")
 
 
-def check_scene(scene: Scene, max_side: int) -> int:
-    """The forward pass's sample count; ValueError (naming the field and what this adapter
-    accepts) for what WebGPU or the adapter cannot draw as the oracle defines it."""
+def check_scene(scene: Scene, max_side: int) -> tuple[int, int]:
+    """(the forward pass's sample count, the ssaa grid K: 1 unless ssaaK); ValueError (naming
+    the field and what this adapter accepts) for what WebGPU or the adapter cannot draw as
+    the oracle defines it."""
     kind, n = parse_samples(scene.samples)
-    if kind == "point" or (kind == "msaa" and n == 1):
-        samples = 1
-    elif kind == "msaa" and n in MSAA_COUNTS:
+    samples, grid = 1, 1
+    if kind == "msaa" and n in MSAA_COUNTS:
         samples = n
-    else:
+    elif kind == "ssaa":
+        grid = int(round(np.sqrt(n)))
+        if (1 << scene.subpixel_bits) % (2 * grid):
+            # the oracle's rule (oracle.raster.offsets_to_fixed): the grid's centres
+            # (i + 1/2) / K must be exact in subpixel_bits bits
+            raise ValueError(f"scene {scene.name!r}: samples {scene.samples!r}: sample locations need more "
+                             f"than {scene.subpixel_bits} subpixel bits")
+    elif not (kind == "point" or (kind == "msaa" and n == 1)):
         raise ValueError(f"scene {scene.name!r}: samples {scene.samples!r} is not supported by the pygfx "
-                         "adapter (point or msaa4)")
-    if max(scene.width, scene.height) > max_side:
-        raise ValueError(f"scene {scene.name!r}: width x height {scene.width}x{scene.height} is beyond this "
-                         f"device's max-texture-dimension-2d {max_side}")
+                         "adapter (point, msaa4 or ssaaK)")
+    if max(scene.width, scene.height) * grid > max_side:
+        raise ValueError(f"scene {scene.name!r}: width x height {scene.width}x{scene.height} (times the "
+                         f"{scene.samples} grid {grid}) is beyond this device's max-texture-dimension-2d {max_side}")
     for light in scene.lights:
         if light.shadow is not None and light.shadow.method != "map":
             raise ValueError(f"scene {scene.name!r}: shadows (method {light.shadow.method!r}) are not rendered "
@@ -250,4 +260,29 @@ def check_scene(scene: Scene, max_side: int) -> int:
         if not -16.0 <= t.lod_bias < 16.0:
             raise ValueError(f"{where}: lod_bias {t.lod_bias:g} is outside textureSampleBias's [-16, 16)")
         _check_map(where, t, max_side)
-    return samples
+    return samples, grid
+
+
+def box_downsample(rgba: np.ndarray, eye: np.ndarray, window: np.ndarray,
+                   k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ssaaK from a K-times larger point-sampled render (oracle.pipeline.render's resolve).
+
+    Large pixel (X, Y), rows from the top, is centred at ((X + 0.5) / K, (Y + 0.5) / K)
+    output pixels: the ordered grid of ``oracle.raster.sample_offsets("ssaaK")``, its
+    samples in the oracle's order (rows from the top, then columns). Color and coverage
+    (alpha) are the mean of the K x K samples (float64 sum); depth is the sample with the
+    smallest window depth (the first of equals, as numpy.argmin) and its eye depth.
+    Returns (rgba, eye depth, window depth) at the output size.
+    """
+    hk, wk = window.shape
+    h, w = hk // k, wk // k
+
+    def blocks(a: np.ndarray) -> np.ndarray:  # (h, w, k * k, ...) in sample order
+        b = a.reshape(h, k, w, k, *a.shape[2:]).swapaxes(1, 2)
+        return b.reshape(h, w, k * k, *a.shape[2:])
+
+    out = blocks(rgba.astype(np.float64)).mean(axis=2).astype(np.float32)
+    d = blocks(window)
+    nearest = np.argmin(d, axis=2)[..., None]
+    return (out, np.take_along_axis(blocks(eye), nearest, axis=2)[..., 0],
+            np.take_along_axis(d, nearest, axis=2)[..., 0])

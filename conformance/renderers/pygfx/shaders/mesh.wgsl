@@ -15,9 +15,12 @@ struct Globals {
     cam_pos: vec4f,
     ambient: vec4f,
     n_lights: u32,
-    pad0: u32,
-    pad1: u32,
-    pad2: u32,
+    // ssaaK (the adapter renders K times larger and box-filters): the oracle snaps vertices
+    // to 1 / 2^bits of an OUTPUT pixel (oracle.raster.snap, round half up, y up), lavapipe
+    // to 1 / 256 of a large-image pixel. With snap = K / 2^bits > 0 the window position is
+    // rounded here to the oracle's grid, which lavapipe's finer one keeps; 0: no rounding.
+    snap: f32,
+    viewport: vec2f,  // the target's size in pixels
 };
 
 // mode: 0 unlit, 1 vertex_color, 2 phong, 3 gouraud, 4 flat. kind: 0 point, 1 spot
@@ -349,6 +352,12 @@ fn vs_main(in: VertexIn) -> VertexOut {
     var out: VertexOut;
     let wp = obj.model * vec4f(in.position, 1.0);
     out.position = g.view_proj * wp;
+    if g.snap > 0.0 && out.position.w > 0.0 {
+        // WebGPU's NDC y is up, so this is the oracle's y-up window position
+        var win = (out.position.xy / out.position.w + 1.0) * 0.5 * g.viewport;
+        win = floor(win / g.snap + 0.5) * g.snap;
+        out.position = vec4f((win / (0.5 * g.viewport) - 1.0) * out.position.w, out.position.zw);
+    }
     out.world = wp.xyz / wp.w;
     let eye = g.view * wp;
     out.eye_depth = -eye.z / eye.w;  // Frame.depth: linear eye depth along -z
