@@ -1,7 +1,8 @@
 """The sandbox a candidate renderer runs in: bubblewrap (``bwrap``), or nothing, loudly.
 
-Every renderer that is not one of the trusted built-ins (``oracle``, ``pyrender``,
-``mitsuba``: code of this project and of the libraries it pins) runs its worker process
+Every renderer that is not one of the trusted built-ins (the names in
+:data:`conformance.renderers.BUILTIN`: ``oracle``, ``pyrender``, ``mitsuba``, ``pygfx``,
+adapters of this project over libraries it pins) runs its worker process
 under ``bwrap`` (docs/SECURITY.md, "Security model"):
 
 - ``--ro-bind / /``: the system and the project read-only (the candidate's code, the
@@ -139,32 +140,39 @@ def clean_env(env: dict[str, str], hidden: list[Path], tmp: Path) -> dict[str, s
         if any(n in v for n in names):
             continue
         out[k] = v
-    out.update(TMPDIR=str(tmp), TMP=str(tmp), TEMP=str(tmp), HOME=str(tmp))
+    out.update(TMPDIR=str(tmp), TMP=str(tmp), TEMP=str(tmp), HOME=str(tmp), XDG_RUNTIME_DIR=str(tmp),
+               XDG_CACHE_HOME=str(tmp / ".cache"))
     return out
 
 
 def bwrap_args(hidden: list[Path], keep: list[Path], tmp: Path) -> list[str]:
     """bwrap's arguments (before the command): read-only root, fresh /dev, /proc and /run,
     ``tmpfs`` over each hidden folder, the ``keep`` folders that lie under the hidden home
-    bound back read-only (never one inside another hidden folder), ``tmp`` writable."""
+    bound back read-only (never one inside another hidden folder), ``tmp`` writable.
+
+    Order matters (bwrap mounts in order): the home's tmpfs, the folders bound back into
+    it and ``tmp``, then the other hidden folders (so a folder bound back gets its goldens
+    hidden again), and only then the read-only remounts of the tmpfs mounts."""
     args = ["--ro-bind", "/", "/", "--dev", "/dev", "--proc", "/proc", "--tmpfs", "/run", *NAMESPACE_FLAGS]
     home = Path(os.environ["HOME"]).resolve() if os.environ.get("HOME") else None
     others = sorted((h for h in hidden if h != home), key=lambda p: len(p.parts))
     others = [h for h in others if not any(o != h and _inside(h, o) for o in others)]  # nested: hidden already
-    if home in hidden:
+    hide_home = home is not None and home in hidden
+    if hide_home:
         args += ["--tmpfs", str(home)]
         for k in keep:
             k = k.resolve()
             if _inside(k, home) and k != home and not any(_inside(k, h) for h in others):
                 args += ["--ro-bind", str(k), str(k)]
-    for h in others:  # after the binds: a folder bound back gets its goldens hidden again
+    args += ["--bind", str(tmp), str(tmp)]
+    for h in others:
         args += ["--tmpfs", str(h), "--remount-ro", str(h)]
-    if home in hidden:
+    if hide_home:
         args += ["--remount-ro", str(home)]
     cwd = Path.cwd()
-    inside_hidden = any(_inside(cwd, h) for h in others) or (home in hidden and _inside(cwd, home)
+    inside_hidden = any(_inside(cwd, h) for h in others) or (hide_home and _inside(cwd, home)
                                                               and not any(_inside(cwd, k.resolve()) for k in keep))
-    args += ["--bind", str(tmp), str(tmp), "--chdir", str(tmp if inside_hidden else cwd)]
+    args += ["--chdir", str(tmp if inside_hidden else cwd)]
     return args
 
 

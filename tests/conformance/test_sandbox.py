@@ -45,8 +45,9 @@ def test_clean_env_drops_the_suites_variables_and_paths(tmp_path):
     env = {"GFX_ORACLE_GOLDEN_DIR": "/g", "GFX_ORACLE_CMD_TIMEOUT": "5", "PYTHONPATH": "/src",
            "RESULTS": f"{out}/results.jsonl", "PATH": "/usr/bin", "LANG": "C.UTF-8", "HOME": "/root"}
     got = sandbox.clean_env(env, [out], tmp_path / "t")
-    assert got == {"PATH": "/usr/bin", "LANG": "C.UTF-8", "HOME": str(tmp_path / "t"),
-                   "TMPDIR": str(tmp_path / "t"), "TMP": str(tmp_path / "t"), "TEMP": str(tmp_path / "t")}
+    t = str(tmp_path / "t")
+    assert got == {"PATH": "/usr/bin", "LANG": "C.UTF-8", "HOME": t, "TMPDIR": t, "TMP": t, "TEMP": t,
+                   "XDG_RUNTIME_DIR": t, "XDG_CACHE_HOME": f"{t}/.cache"}
 
 
 def test_without_bwrap_the_run_goes_on_and_says_so_loudly(tmp_path, monkeypatch, capsys):
@@ -210,3 +211,26 @@ def test_the_timeout_still_applies_in_the_sandbox(tmp_path, spec):
         assert time.monotonic() - t0 < 10
     finally:
         w.stop()
+
+
+def test_a_home_that_holds_the_project_is_hidden_but_for_what_the_candidate_needs(tmp_path, monkeypatch):
+    """HOME above the project (a checkout under ~): the project and interpreter are bound
+    back read-only, its goldens hidden again, the rest of the home stays invisible."""
+    from conformance import golden
+
+    home = ROOT.parent
+    monkeypatch.setenv("HOME", str(home))
+    write_targets(tmp_path, monkeypatch, out=str(tmp_path / "out"), golden_dirs=[str(golden.DEFAULT_DIR)],
+                  marker="unused", home=str(home), project=str(ROOT), port=9, judge_pid=os.getpid())
+    w = runner.Worker("hostile:Spy")
+    w.start()
+    try:
+        assert w.available and w.sandbox == "bwrap", w.reason
+        kind, msg, _ = w.render(load_scene("triangle_coverage").scene, 60)
+    finally:
+        w.stop()
+    obs = json.loads(msg.split("OBSERVED ", 1)[1].splitlines()[0])
+    assert obs["golden"][str(golden.DEFAULT_DIR)] == []
+    needed = {k.resolve().relative_to(home).parts[0] for k in sandbox.keep_paths() if home in k.resolve().parents}
+    assert ROOT.name in obs["home"] and set(obs["home"]) <= needed, (obs["home"], needed)
+    assert obs["write_project"] == "<OSError: 30>"
