@@ -633,3 +633,17 @@ def test_valid_mesh_files_render_like_the_same_inline_triangle(ext, tmp_path):
     got = render(load_scene(path).scene)
     want = render(parse_scene(BASE, str(tmp_path / "inline.toml")).scene)
     assert got.aovs["mask"].sum() > 0 and np.array_equal(got.color, want.color)
+
+
+@pytest.mark.parametrize("w, h, reference", [(1, 1, "none"), (1, 1, "lanczos3"), (6, 3, "gaussian")])
+def test_images_smaller_than_ssims_window_are_judged_without_it(w, h, reference, tmp_path, capsys):
+    text = _edit("height = 32", f"height = {h}", _edit("width = 32", f"width = {w}"))
+    path = tmp_path / "small.toml"
+    path.write_text(_edit('topic = "t"', f'topic = "t"\nreference = "{reference}"', text)
+                    + '[[checks]]\nmetric = "max_abs"\nmax = 0\nsource = "the oracle against itself"\n')
+    rc, out, err = run_cli(["run", "--renderer", "oracle", "--scene", str(path), "--out", str(tmp_path / "o")], capsys)
+    assert rc == 0 and "pass 1" in out, err
+    import json
+
+    (row,) = [json.loads(line) for line in (tmp_path / "o" / "results.jsonl").read_text().splitlines()]
+    assert "ssim" not in row["metrics"] and row["metrics"]["max_abs"] == 0
