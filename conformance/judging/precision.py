@@ -11,7 +11,8 @@ bounds each clip coordinate by ``gamma_K (|P| |V| |M| |p|)``, with ``K = 16``: t
 multiplied first) and one rounding of each input (positions, M, V, P) to the working
 precision. The divide by w and the viewport mapping ``x_w = (W / 2) x_ndc + W / 2``
 (OpenGL 4.6 section 13.8.1) add first-order terms: ``dx_ndc <= (dx_c + |x_ndc| dw) / (w -
-dw) + u |x_ndc|`` and ``dx_w <= (W / 2) dx_ndc + 2 u (|x_w| + W / 2)``. (Fused
+dw) + 5 u |x_ndc|`` (a division within 2.5 ulp, Vulkan 1.3 "Precision and Operation of
+SPIR-V Instructions") and ``dx_w <= (W / 2) dx_ndc + 2 u (|x_w| + W / 2)``. (Fused
 multiply-adds round less often; the bound holds for them too.) Clipped vertices carry
 their endpoints' bounds through the clip weights.
 
@@ -54,6 +55,8 @@ UNIT_ROUNDOFF = {"float32": 2.0**-24, "float64": 2.0**-53}
 #: Roundings in the vertex transform: three 4-term matrix-vector products and one
 #: rounding of each input (positions and the three matrices), see the module docstring.
 TRANSFORM_OPS = 16
+#: Error of the perspective divide in ulps (Vulkan 1.3 allows 2.5 ulp for a division).
+DIVIDE_ULPS = 2.5
 
 
 def gamma(n: int, u: float) -> float:
@@ -111,7 +114,7 @@ def window_triangles(scene: Scene, precision: str) -> WindowTriangles:
     with np.errstate(divide="ignore", invalid="ignore"):  # w - dw <= 0: unbounded
         dndc = np.where((w > dw)[..., None], (err[..., :2] + np.abs(ndc[..., :2]) * dw[..., None])
                         / (w - dw)[..., None], np.inf)
-    dndc += u * np.abs(ndc[..., :2])
+    dndc += DIVIDE_ULPS * 2.0 * u * np.abs(ndc[..., :2])
     vp = cam.viewport(scene.width, scene.height)
     screen = np.einsum("ij,tkj->tki", vp[:2, :3], ndc) + vp[:2, 3]
     half = np.array([scene.width / 2.0, scene.height / 2.0])
