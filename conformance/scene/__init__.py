@@ -90,7 +90,8 @@ _MESH = {
     "colors": F("matrix", doc="(N, 3) per-vertex linear RGB"),
     "normals": F("matrix", doc="(N, 3) per-vertex normals"),
     "uvs": F("matrix", doc="(N, 2) per-vertex texture coordinates, (0, 0) = bottom-left"),
-    "uv_scale": F("vec3", [1.0, 1.0, 1.0], doc="multiplies u and v (tiling; third entry unused)"),
+    "uv_scale": F("vec3", [1.0, 1.0, 1.0], lo=-COORD_MAX, hi=COORD_MAX,
+                  doc="multiplies u and v (tiling; third entry unused)"),
     "subdivisions": F("int", 3, lo=0, hi=7, doc="icosphere subdivisions"),
     "radius": F("float", 1.0, lo=0.0, lo_open=True, doc="icosphere radius"),
     "size": F("float", 1.0, lo=0.0, lo_open=True, doc="cube edge length"),
@@ -566,6 +567,8 @@ def _mesh(m: dict[str, Any], materials: dict[str, osc.Material], texs: dict[str,
         uvs = np.array(m["uvs"], dtype=np.float64)
         if uvs.shape != (len(pos), 2):
             raise v.fail(f"{path}.uvs", f"expected {len(pos)} rows of 2 numbers, got {uvs.shape}")
+        if np.any(np.abs(uvs) > COORD_MAX):
+            raise v.fail(f"{path}.uvs", "texture coordinates must be within +-1e12 (COORD_MAX)")
     if m["displace"] is not None:
         # seed "displacement mapping": the same texture as bump mapping moves the vertices
         from oracle import texture as tx

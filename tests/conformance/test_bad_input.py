@@ -138,6 +138,8 @@ CASES = {
                              ["lights[0].position", "lies on mesh 'tri' (distance 0)"]),
     "eye_beyond_coordinate_range": (_edit("eye = [0, 0, 2]", "eye = [1e20, 0, 2]"),
                                     ["field 'camera.eye[0]'", "must be in [-1e+12, 1e+12], got 1e+20"]),
+    "uv_scale_beyond_coordinate_range": (TEXTURED.replace("TEX", "t.png").replace('material = "m"', 'material = "m"\n'
+                                         "uv_scale = [1e300, 1, 1]"), ["meshes[0].uv_scale[0]", "[-1e+12, 1e+12]"]),
     "light_beyond_coordinate_range": (LIT.replace("INTENSITY", "1").replace("[0, 0, 1]", "[0, 0, 1e300]"),
                                       ["field 'lights[0].position[2]'", "must be in [-1e+12, 1e+12]"]),
     "lit_transform_singular_for_normals": (LIT.replace("INTENSITY", "1") + "[meshes.transform]\nscale = [1, 1, 1e-301]\n",
