@@ -165,25 +165,28 @@ def sample_problem(d: dict[str, Any]) -> tuple[str, str] | None:
 
 
 def texture_problems(d: dict[str, Any]) -> tuple[list[tuple[str, str]], int]:
-    """Budget problems of procedural textures and environments, and the texels they use."""
-    out, used = [], 0
+    """Budget problems of procedural textures and environments, and the texels they use
+    (over the texel budget, the largest of them is named)."""
+    out, sizes = [], {}
     for name, t in d["textures"].items():
         if t["procedural"] is None:
             continue
-        used += t["width"] * t["height"]
+        sizes[f"textures.{name}"] = t["width"] * t["height"]
         if t["procedural"] == "ao_bumps":
             n = textures.ao_lookups(t["width"], t["height"], t["checks"])
             if n > budgets.AO_LOOKUP_BUDGET:
                 out.append((f"textures.{name}", budgets.over(
                     "ao_bumps lookups: width x height x 16 directions x 2 width / checks steps", n,
                     budgets.AO_LOOKUP_BUDGET, budgets.TIME_BASIS, "lower width and height or raise checks")))
-    for e in d["environments"].values():
-        used += textures.environment_texels(e["procedural"], e["size"])
+    for name, e in d["environments"].items():
+        sizes[f"environments.{name}"] = textures.environment_texels(e["procedural"], e["size"])
+    used = sum(sizes.values())
     if used > budgets.TEXEL_BUDGET:
-        out.append(("textures", budgets.over("texels of the procedural textures and environments", used,
-                                             budgets.TEXEL_BUDGET,
-                                             f"{budgets.BYTES_PER_TEXEL} bytes per texel, {budgets.MEMORY_BASIS}",
-                                             "make them smaller")))
+        big = max(sizes, key=sizes.get)
+        out.append((big, budgets.over(f"texels of the scene's procedural textures and environments ({big}: "
+                                      f"{sizes[big]:,})", used, budgets.TEXEL_BUDGET,
+                                      f"{budgets.BYTES_PER_TEXEL} bytes per texel, a quarter of "
+                                      + budgets.MEMORY_BASIS.replace("derived from ", ""), "make them smaller")))
     return out, used
 
 

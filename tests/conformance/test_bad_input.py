@@ -165,7 +165,9 @@ CASES = {
     "ao_bumps_2048": (_edit("[materials.m]", '[textures.ao]\nprocedural = "ao_bumps"\nwidth = 2048\nheight = 2048\n'
                                              "[materials.m]"), ["field 'textures.ao'", "ao_bumps lookups", "exceeds"]),
     "environments_over_texel_budget": (_edit("[materials.m]", '[environments.e]\nprocedural = "sphere_map"\nsize = 2048\n'
-                                                              "[materials.m]"), ["field 'textures'", "texels", "exceeds"]),
+                                                              "[materials.m]"), ["field 'environments.e'", "texels", "exceeds the budget of 16,777,216"]),
+    "checker_8192": (_edit("[materials.m]", '[textures.c]\nprocedural = "checker"\nwidth = 8192\nheight = 8192\n'
+                                            "[materials.m]"), ["field 'textures.c'", "67,108,864", "exceeds"]),
     "implicit_too_deep": (IMPLICIT.replace("EXPR", "union(" * 40 + "sphere([0, 0, 0], 1)" + ", sphere([0, 0, 0], 1))" * 40),
                           ["meshes[0].implicit", "nested more than 32 deep"]),
     "implicit_too_many_nodes": (IMPLICIT.replace("EXPR", _balanced_union(9)),  # 511 unions + 512 spheres
