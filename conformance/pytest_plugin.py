@@ -157,7 +157,7 @@ class GfxSession:
 
         w = self.workers.get(spec)
         if w is None:
-            w = self.workers[spec] = runner.Worker(spec)
+            w = self.workers[spec] = runner.Worker(spec, hide=(self.out,))
             w.start()
             if w.conventions_error:  # a bad declaration is a usage error, as for conformance run
                 pytest.exit(f"gfx-oracle: {w.conventions_error}", returncode=2)
