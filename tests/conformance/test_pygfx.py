@@ -593,7 +593,7 @@ def test_two_shadowed_lights_use_two_layers(pgx, avail):
 def test_library_shadow_scenes(pgx, avail, name):
     """The five shadow-map scenes: measured 0 px of coverage, 0 px whose shadow differs from
     the oracle's (shadowed: acne 6,860 px, directional 381, resolution 286, peter-panning
-    276, spot 497), max abs 7.8e-6 (float32 shading)."""
+    276, spot 857), max abs 6.0e-6 (float32 shading)."""
     require(*avail)
     sc = load_scene(name).scene
     f, o = both(pgx, sc)
