@@ -656,7 +656,7 @@ def test_jaggies_ssaa4_scene(pgx, avail):
 
 # ---------------------------------------------------------------- 8. the canonical scenes
 def test_library_scenes_drawn(pgx, avail):
-    """The adapter draws (is not n/a on) at least half of the canonical scenes: 63 of 70."""
+    """The adapter draws (is not n/a on) at least half of the canonical scenes: 64 of 71."""
     from conformance.scene import scene_names
 
     drawn = [n for n in scene_names() if not pgx.missing(load_scene(n).scene.requires)]
