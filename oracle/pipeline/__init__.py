@@ -109,7 +109,7 @@ def render(scene: Scene, variants: Variants | None = None, variant: Mapping[str,
         work["resolved_samples"] = h_px * w_px * n_s
     out_color = v.fn("resolve.average")(color)
     nearest = np.argmin(ras.zbuf, axis=2)
-    out_depth = np.take_along_axis(eye_depth, nearest[..., None], axis=2)[..., 0]
+    out_depth = v.fn("resolve.depth")(eye_depth, ras.zbuf, scene.camera.far)
     aovs = {"mask": (ras.prim >= 0).mean(axis=2).astype(np.float32)}
     if kind == "analytic":
         out_color, aovs["mask"] = analytic(scene, ras.screen, prims, passes, work)

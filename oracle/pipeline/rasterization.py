@@ -124,14 +124,16 @@ def zbuffer_literal(fixed: NDArray, screen: NDArray, depth: NDArray, w_px: int, 
 
 def zbuffer(fixed: NDArray, screen: NDArray, depth: NDArray, w_px: int, h_px: int, offs: NDArray,
             bits: int, *, rasterize: Rasterizer = rasterize_batch,
-            depth_offs: NDArray | None = None) -> tuple[NDArray, NDArray]:
+            depth_offs: NDArray | None = None,
+            store: Callable[[NDArray], NDArray] | None = None) -> tuple[NDArray, NDArray]:
     """Same result as :func:`zbuffer_literal`, all triangles at once.
 
     The sequential LESS test leaves at each sample the smallest z, and among equal z the
     earliest triangle: two unbuffered minimum reductions per sample give exactly that,
     without the loop. ``rasterize`` decides coverage (the fill rule; default
     :func:`oracle.raster.rasterize_batch`), ``depth_offs`` where depth is evaluated in
-    each pixel (default: at each sample, ``offs``).
+    each pixel (default: at each sample, ``offs``), ``store`` what the depth buffer keeps of
+    each sample's depth (default: the float64 value itself).
     """
     n_s = len(offs)
     zbuf = np.full(h_px * w_px * n_s, np.inf)
@@ -142,6 +144,8 @@ def zbuffer(fixed: NDArray, screen: NDArray, depth: NDArray, w_px: int, h_px: in
         do = offs if depth_offs is None else depth_offs
         z = sample_depth_batch(screen, depth, fb.tri, fb.x + do[fb.s, 0] / one, fb.y + do[fb.s, 1] / one)
         keep = (z >= 0.0) & (z <= 1.0)
+        if store is not None:
+            z = store(z)
         sid = (((h_px - 1 - fb.y) * w_px + fb.x) * n_s + fb.s)[keep]
         z, tri = z[keep], fb.tri[keep]
         # smallest z per sample, then the earliest triangle among those at that z
@@ -266,6 +270,32 @@ def depth_at_center(offs: NDArray, bits: int) -> NDArray:
     return np.full_like(offs, (1 << bits) // 2)
 
 
+@register("depth.format")
+def format_float64(z: NDArray) -> NDArray:
+    """The depth buffer keeps each sample's window depth as computed (float64)."""
+    return z
+
+
+@register("depth.format", "float32")
+def format_float32(z: NDArray) -> NDArray:
+    """A D32F depth buffer: window depth rounded to float32 (about 6e-8 apart near 1)."""
+    return cam.store_depth(z, "float32")
+
+
+@register("depth.format", "unorm24")
+def format_unorm24(z: NDArray) -> NDArray:
+    """A D24 depth buffer: window depth rounded to a multiple of 1 / (2^24 - 1) (Vulkan 1.3
+    section 3.9.3); depths closer than that tie and the earlier triangle wins."""
+    return cam.store_depth(z, "unorm24")
+
+
+@register("depth.format", "unorm16")
+def format_unorm16(z: NDArray) -> NDArray:
+    """A D16 depth buffer: window depth rounded to a multiple of 1 / 65535; depths closer than
+    that tie and the earlier triangle wins (z-fighting)."""
+    return cam.store_depth(z, "unorm16")
+
+
 def sample_positions(scene: Scene, variants: Variants) -> NDArray:
     """The scene's sample offsets in the pixel (S, 2), y up, after the sample-position variant."""
     return np.asarray(variants.fn("raster.sample_positions")(scene.samples, sample_offsets(scene.samples)),
@@ -285,7 +315,8 @@ def rasterize(scene: Scene, prims: Primitives, offs: NDArray, variants: Variants
     depth_offs = None if variants.is_textbook("depth.msaa_position") else \
         variants.fn("depth.msaa_position")(offs, bits)
     zbuf, prim = zbuffer(fixed, screen, key, scene.width, scene.height, offs, bits,
-                         rasterize=variants.fn("raster.fill_rule"), depth_offs=depth_offs)
+                         rasterize=variants.fn("raster.fill_rule"), depth_offs=depth_offs,
+                         store=None if variants.is_textbook("depth.format") else variants.fn("depth.format"))
     return Raster(w, screen, depth, fixed, zbuf, prim)
 
 

@@ -31,6 +31,24 @@ def average_gamma(color: NDArray, param: float = 2.2) -> NDArray:
     return np.mean(np.clip(color, 0.0, None) ** g, axis=2) ** (1.0 / g)
 
 
+@register("resolve.depth")
+def depth_nearest(eye_depth: NDArray, zbuf: NDArray, far: float) -> NDArray:
+    """A pixel's depth is its nearest sample's (the smallest window depth), (H, W, S) -> (H, W);
+    inf where no sample is covered."""
+    nearest = np.argmin(zbuf, axis=2)
+    return np.take_along_axis(eye_depth, nearest[..., None], axis=2)[..., 0]
+
+
+@register("resolve.depth", "average")
+def depth_average(eye_depth: NDArray, zbuf: NDArray, far: float) -> NDArray:
+    """The depth samples averaged like colors, an uncovered sample counting as the far plane
+    (a depth attachment resolved by averaging it after clearing it to 1): silhouette pixels
+    read far behind the surface. inf where no sample is covered."""
+    covered = np.isfinite(zbuf)
+    mean = np.where(covered, eye_depth, float(far)).mean(axis=2)
+    return np.where(covered.any(axis=2), mean, np.inf)
+
+
 def analytic(scene: Scene, screen: NDArray, prims: Primitives, passes: list[str],
              work: dict[str, int]) -> tuple[NDArray, NDArray]:
     """Course notes "Antialiasing by averaging values in pixel area": each pixel is the

@@ -66,6 +66,18 @@ def matrix_fov_halved(light: Light) -> NDArray:
     return light_matrix(light)
 
 
+@register("shadows.pcf")
+def pcf_textbook(kernel: int) -> int:
+    """The light's own PCF kernel size (k x k comparisons averaged; 1: a single test)."""
+    return kernel
+
+
+@register("shadows.pcf", "none")
+def pcf_none(kernel: int) -> int:
+    """The PCF kernel ignored: one comparison per point (hard shadow edges)."""
+    return 1
+
+
 @register("shadows.visibility")
 def visibility_textbook(k: int, vis: NDArray | None) -> NDArray | None:
     """Each light's visibility as the shadow test gives it."""
@@ -119,7 +131,7 @@ class Shadows:
         if s.method == "map":
             vp, depth, slope = self.maps[k]
             cb, sb = self.variants.fn("shadows.bias")(s.constant_bias, s.slope_bias)
-            return sh.shadow_map_visibility(x, vp, depth, slope, cb, sb, s.pcf)
+            return sh.shadow_map_visibility(x, vp, depth, slope, cb, sb, self.variants.fn("shadows.pcf")(s.pcf))
         self.work["shadow_rays"] = self.work.get("shadow_rays", 0) + int(np.prod(x.shape[:-1]))
         off = self.variants.fn("shadows.ray_offset")(RAY_OFFSET)
         if isinstance(light, DirectionalLight):

@@ -99,6 +99,9 @@ SHOWN_BY = {
     ("raster.fill_rule", "bottom_left"): "shared_horizontal_edge",
     ("depth.test", "greater"): "zbuffer_interpenetrating",
     ("depth.msaa_position", "pixel_center"): "slanted_intersection_msaa4",
+    ("depth.format", "float32"): "quads_999_and_999.1",
+    ("depth.format", "unorm24"): "quads_999_and_999.1",
+    ("depth.format", "unorm16"): "z_fighting_near_far",
     ("interpolation.perspective", "affine"): "perspective_correct_colors",
     ("interpolation.perspective", "divide_by_w"): "perspective_correct_colors",
     ("interpolation.perspective", "permuted"): "perspective_correct_colors",
@@ -121,6 +124,7 @@ SHOWN_BY = {
     ("shadows.bias", "none"): "shadow_directional_map",
     ("shadows.ray_offset", "none"): "shadow_directional_exact",
     ("shadows.light_matrix", "fov_halved"): "shadow_spot_map",
+    ("shadows.pcf", "none"): "shadow_pcf",
     ("shadows.visibility", "lit"): "shadow_directional_map",
     ("shadows.visibility", "dark"): "shadow_directional_map",
     ("shading.specular", "phong"): "sphere_blinn_phong",
@@ -140,6 +144,7 @@ SHOWN_BY = {
     ("shading.normals", "face"): "shading_phong",
     ("shading.normals", "unnormalized"): "shading_phong",
     ("resolve.average", "gamma"): "jaggies_msaa4",
+    ("resolve.depth", "average"): "sphere_msaa4",
     ("output.encoding", "srgb"): "sphere_blinn_phong",
     ("output.encoding", "gamma"): "sphere_blinn_phong",
     ("output.quantize", "unorm8"): "sphere_blinn_phong",
@@ -171,6 +176,9 @@ def test_each_variant_changes_the_scene_built_to_show_it(key):
     ref, var = render(sc), render(sc, variant={key[0]: key[1]})
     changed = np.abs(var.color.astype(np.float64) - ref.color).max(axis=-1) > 1e-6
     changed |= var.aovs["mask"] != ref.aovs["mask"]
+    both = np.isfinite(var.depth) & np.isfinite(ref.depth)
+    changed |= np.isfinite(var.depth) != np.isfinite(ref.depth)
+    changed[both] |= np.abs(var.depth[both].astype(np.float64) - ref.depth[both]) > 1e-6 * ref.depth[both]
     assert changed.sum() >= 1, key
 
 
@@ -211,6 +219,16 @@ def _slanted_intersection() -> S.Scene:
     return S.Scene("x", W, H, ORTHO, (a, b), samples="msaa4")
 
 
+def _quads_999() -> S.Scene:
+    """z_fighting_near_far with the quads at 999 and 999.1 (far 1000): window depths 1e-8
+    apart, below a float32 ulp near 1 (6e-8) and below 1 / (2^24 - 1)."""
+    sc = load_scene("z_fighting_near_far").scene
+    back, front = sc.meshes
+    back = dataclasses.replace(back, positions=back.positions * [1, 1, 0] + [0, 0, -999.1])
+    front = dataclasses.replace(front, positions=front.positions * [1, 1, 0] + [0, 0, -999.0])
+    return dataclasses.replace(sc, meshes=(back, front))
+
+
 def _gate_off() -> S.Scene:
     sc = load_scene("blinn_phong_specular_gate").scene
     meshes = tuple(dataclasses.replace(m, material=dataclasses.replace(m.material, specular_gate=False))
@@ -219,7 +237,8 @@ def _gate_off() -> S.Scene:
 
 
 _BUILT = {"shared_vertical_edge": _shared_vertical_edge, "shared_horizontal_edge": _shared_horizontal_edge,
-          "slanted_intersection_msaa4": _slanted_intersection, "blinn_phong_specular_gate_off": _gate_off}
+          "slanted_intersection_msaa4": _slanted_intersection, "blinn_phong_specular_gate_off": _gate_off,
+          "quads_999_and_999.1": _quads_999}
 
 
 def test_top_right_rule_gives_a_shared_vertical_edge_to_the_left_triangle():
@@ -275,6 +294,43 @@ def test_pixel_center_depth_under_msaa_resolves_an_intersection_per_pixel():
     ref, var = render(sc), render(sc, variant={"depth.msaa_position": "pixel_center"})
     mixed = lambda f: np.count_nonzero((f.color[..., 0] > 0) & (f.color[..., 1] > 0))  # noqa: E731
     assert mixed(ref) >= 16 and mixed(var) == 0  # per sample: edge pixels mix red and green
+
+
+def test_depth_formats_tie_within_their_step_and_the_earlier_triangle_wins():
+    """Quads 0.1 apart at 999 (far 1000): window depths 1e-8 apart, below a float32 ulp near 1
+    (2^-24 = 6e-8) and below 1 / (2^24 - 1), so D32F and D24 store both as one value and the
+    LESS test keeps the back quad, drawn first; float64 separates them. At 990 and 991 (the
+    canonical scene, 1e-7 apart) D24 still separates them and D16 (1 / 65535) does not."""
+    sc = _quads_999()
+    back, front = (np.asarray(m.material.color, np.float32) for m in sc.meshes)
+    inner = (slice(20, 76), slice(20, 76))  # covered by both quads
+    assert np.all(render(sc).color[inner] == front)
+    for fmt in ("float32", "unorm24"):
+        assert np.all(render(sc, variant={"depth.format": fmt}).color[inner] == back), fmt
+    zf = load_scene("z_fighting_near_far").scene
+    assert np.all(render(zf, variant={"depth.format": "unorm24"}).color[inner] == front)
+    assert np.all(render(zf, variant={"depth.format": "unorm16"}).color[inner] == back)
+
+
+def test_averaged_depth_resolve_counts_uncovered_samples_at_the_far_plane():
+    """A flat triangle at eye depth 2 (orthographic), msaa4: an averaged depth attachment reads
+    ``c 2 + (1 - c) far`` where a fraction c of the samples is covered; the textbook, 2."""
+    tri = _unlit("t", [[-0.8, -0.7, 0], [0.9, -0.2, 0], [-0.1, 0.85, 0]], [1.0, 1.0, 1.0])
+    sc = S.Scene("d", W, H, ORTHO, (tri,), samples="msaa4")
+    ref, var = render(sc), render(sc, variant={"resolve.depth": "average"})
+    c = ref.aovs["mask"].astype(np.float64)
+    hit = c > 0
+    assert 0 < np.count_nonzero((c > 0) & (c < 1)) and np.allclose(ref.depth[hit], 2.0)
+    np.testing.assert_allclose(var.depth[hit], c[hit] * 2.0 + (1 - c[hit]) * ORTHO.far, rtol=1e-6)
+    assert np.all(np.isinf(var.depth[~hit]))
+
+
+def test_ignored_pcf_kernel_is_the_single_comparison():
+    """shadows.pcf = none draws shadow_pcf as the same scene with pcf = 1 would."""
+    sc = load_scene("shadow_pcf").scene
+    light = sc.lights[0]
+    one = dataclasses.replace(sc, lights=(dataclasses.replace(light, shadow=dataclasses.replace(light.shadow, pcf=1)),))
+    np.testing.assert_array_equal(render(sc, variant={"shadows.pcf": "none"}).color, render(one).color)
 
 
 # ------------------------------------------------------------------ interpolation closed forms
