@@ -845,7 +845,7 @@ def test_ray_traced_shadows_match_the_oracle(available: MitsubaRenderer, which: 
 
 
 # scene -> measured (llvm, both integrators): shadowed px, px differing; IoU 0.99746 / 0.99806
-SHADOW_SCENES = {"shadow_directional_exact": (393, 1), "shadow_spot_exact": (514, 1)}
+SHADOW_SCENES = {"shadow_directional_exact": (393, 1), "shadow_spot_exact": (872, 1)}
 
 
 @pytest.mark.parametrize("integrator", ["auto", "direct"])
@@ -853,12 +853,12 @@ SHADOW_SCENES = {"shadow_directional_exact": (393, 1), "shadow_spot_exact": (514
 def test_exact_shadow_scenes(available: MitsubaRenderer, name: str, integrator: str) -> None:
     """The scene files whose truth is ray-traced visibility (judged against the golden).
     Measured (llvm, unshadowed and direct alike; scalar_rgb too): 0 coverage px; shadowed px
-    394 vs 393 (directional, IoU 0.99746) and 515 vs 514 (spot, IoU 0.99806): the same pixel
+    394 vs 393 (directional, IoU 0.99746) and 873 vs 872 (spot, IoU 0.99886): the same pixel
     (62, 57) in both, whose center lies on a box edge. The oracle's snapped coverage gives
     it to the lit face (exact barycentric -9.5e-6: just beyond that face); Mitsuba's exact
     ray hits the adjacent face, which faces away from the light, so its shadow ray enters
-    the box. SSIM 0.99988 / 0.99989 (linear; the runner's sRGB SSIM 0.99982 / 0.99983); every other
-    pixel max abs 1.1e-5."""
+    the box. SSIM 0.99988 / 0.99989 (linear; the runner, against the reference at Mitsuba's declared
+    precision, 1.0); every other pixel max abs 1.2e-5."""
     sf = load_scene(name)
     r = available if integrator == "auto" else MitsubaRenderer(integrator)
     assert r.missing(sf.requires) == []
