@@ -39,6 +39,9 @@ LENGTH = struct.Struct(">Q")
 MAX_DOCUMENT = 1 << 20
 MAX_ARRAYS = 32
 MAX_AOV_CHANNELS = 16
+#: Bytes per pixel a frame may declare in all (color, depth and AOVs together): the judge
+#: allocates what is declared before reading it, so the declaration is bounded first.
+MAX_BYTES_PER_PIXEL = 512
 #: dtypes an array may have on the wire (little-endian numbers and bools only: no objects,
 #: no structured or byte-swapped types).
 DTYPES = frozenset({"<f2", "<f4", "<f8", "|i1", "<i2", "<i4", "<i8", "|u1", "<u2", "<u4", "<u8", "|b1"})
@@ -99,8 +102,8 @@ def read_message(fd: int, deadline: float) -> dict[str, Any]:
         raise ProtocolError(f"message of {n} bytes (at most {MAX_DOCUMENT})")
     try:
         doc = json.loads(read_exact(fd, n, deadline))
-    except (UnicodeDecodeError, ValueError) as e:
-        raise ProtocolError(f"message is not JSON: {e}") from None
+    except (UnicodeDecodeError, ValueError, RecursionError) as e:
+        raise ProtocolError(f"message is not JSON: {type(e).__name__}: {e}") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("kind"), str):
         raise ProtocolError("message is not a JSON object with a 'kind'")
     return doc
@@ -141,6 +144,9 @@ def _specs(doc: dict, h: int, w: int) -> list[tuple[str, np.dtype, tuple[int, ..
         out.append((name, np.dtype(dt), tuple(shape)))
     if out[0][0] != "color":
         raise ProtocolError("the first array of a frame is its color")
+    total = sum(int(np.prod(shape, dtype=np.int64)) * dt.itemsize for _, dt, shape in out)
+    if total > MAX_BYTES_PER_PIXEL * h * w:
+        raise ProtocolError(f"a frame declares {total} bytes, more than {MAX_BYTES_PER_PIXEL} per pixel")
     return out
 
 

@@ -234,3 +234,31 @@ def test_a_home_that_holds_the_project_is_hidden_but_for_what_the_candidate_need
     needed = {k.resolve().relative_to(home).parts[0] for k in sandbox.keep_paths() if home in k.resolve().parents}
     assert ROOT.name in obs["home"] and set(obs["home"]) <= needed, (obs["home"], needed)
     assert obs["write_project"] == "<OSError: 30>"
+
+
+def test_sigkill_of_the_judge_kills_an_unsandboxed_worker_too(tmp_path):
+    """Without bwrap the worker still dies with the judge (PR_SET_PDEATHSIG)."""
+    script = tmp_path / "judge.py"
+    script.write_text(
+        "from conformance.runner import Worker, sandbox\n"
+        "from conformance.scene import load_scene\n"
+        "sandbox.probe = lambda: (None, 'disabled by the test')\n"
+        "w = Worker('candidates:Hangs')\nw.start()\nassert w.sandbox.startswith('none:'), w.sandbox\n"
+        "print('started', flush=True)\n"
+        "w.render(load_scene('triangle_coverage').scene, 600)\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(HERE), str(ROOT)]))
+    env.pop("CONFORMANCE_STRICT", None)
+    judge = subprocess.Popen([PY, str(script)], env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        assert judge.stdout.readline().strip() == "started"
+        time.sleep(0.5)
+        family = _descendants(judge.pid)
+        assert family, "no worker process"
+        judge.send_signal(signal.SIGKILL)
+        judge.wait(10)
+        t0 = time.monotonic()
+        while [p for p in family if not _gone(p)] and time.monotonic() - t0 < 10:
+            time.sleep(0.1)
+        assert [p for p in family if not _gone(p)] == []
+    finally:
+        judge.kill()
