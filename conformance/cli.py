@@ -12,7 +12,7 @@ import os
 import sys
 from pathlib import Path
 
-from conformance.judging.conventions import ConventionsError
+from conformance.judging.conventions import ConventionsError, describe_json
 from conformance.renderers import RendererSpecError, resolve
 from conformance.scene import SceneError, select_scenes
 
@@ -101,7 +101,8 @@ def cmd_list(args) -> int:
         w = Worker(name)
         w.start()
         rows.append({"name": name, "capabilities": w.capabilities, "available": w.available,
-                     "reason": w.reason, "info": w.info})
+                     "reason": w.reason, "info": w.info, "conventions": w.conventions.to_json(),
+                     "conventions_error": w.conventions_error})
         w.stop()
     sc = [{"name": s.name, "topic": s.topic, "requires": list(s.requires)} for s in scenes]
     if args.json:
@@ -114,6 +115,8 @@ def cmd_list(args) -> int:
     for r in rows:
         state = "available" if r["available"] else f"unavailable: {r['reason']}"
         print(f"  {r['name']:<10} {state}\n  {'':<10} capabilities: {', '.join(r['capabilities'])}")
+        conv = r["conventions_error"] or describe_json(r["conventions"])
+        print(f"  {'':<10} conventions: {conv}")
     return EXIT_OK
 
 

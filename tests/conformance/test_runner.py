@@ -93,6 +93,7 @@ def test_list_json(capsys):
     assert {s["name"] for s in data["scenes"]} >= set(SCENES)
     oracle = next(r for r in data["renderers"] if r["name"] == "oracle")
     assert oracle["available"] and "coverage" in oracle["capabilities"]
+    assert oracle["conventions"]["vertex_precision"] == "float64" and oracle["conventions_error"] == ""
 
 
 def test_a_renderer_no_check_names_is_held_to_pyrenders_checks():
