@@ -664,6 +664,24 @@ def test_library_scenes_drawn(pgx, avail):
     assert len(drawn) >= len(scene_names()) / 2
 
 
+def test_runs_in_the_runner_with_its_declaration(avail, tmp_path):
+    """Through conformance.runner (a spawned worker process, as `conformance run`): a
+    point-sampled and an msaa4 scene pass, and run.json records the conventions as
+    declared."""
+    require(*avail)
+    import json
+
+    from conformance import runner
+    from conformance.scene import select_scenes
+
+    names = ["triangle_coverage", "sphere_msaa4"]
+    res, meta = runner.run(select_scenes(names), ["pygfx"], tmp_path)
+    assert {r.scene: r.verdict for r in res} == dict.fromkeys(names, "pass"), [r.message for r in res]
+    declared = json.loads((tmp_path / "run.json").read_text())["renderers"]["pygfx"]["conventions"]
+    assert {k: declared[k] for k in PygfxRenderer.conventions} == PygfxRenderer.conventions
+    assert meta["renderers"]["pygfx"]["available"]
+
+
 def test_far_from_origin_is_float32_precision(pgx, avail):
     """far_from_origin fails by design on a float32 pipeline (measured 1,007 px of coverage,
     depth rel 0.074). The same scene moved back to the origin (camera and model translated
