@@ -306,8 +306,8 @@ def test_pfm_output_is_read_bottom_row_first(fake):
 def test_scene_names_and_paths_cannot_inject(tmp_path):
     """Nothing from a scene reaches a shell: there is none. A hostile scene name, and a
     candidate living in a folder whose name has spaces and metacharacters, still work."""
-    marker = tmp_path / "pwned"
-    hostile = f"x; touch {marker}; $(touch {marker}2) `touch {marker}3` | touch {marker}4 && echo"
+    # (a scene name cannot hold '/': the commands name files relative to the working directory)
+    hostile = "x; touch pwned; $(touch pwned2) `touch pwned3` | touch pwned4 && echo"
     text = (ROOT / "conformance" / "scenes" / "triangle_coverage.toml").read_text()
     scene_file = tmp_path / "hostile.toml"
     scene_file.write_text(f"name = {json.dumps(hostile)}\n" + text)
@@ -322,8 +322,8 @@ def test_scene_names_and_paths_cannot_inject(tmp_path):
     r = res[(hostile, spec)]
     assert r.verdict == "pass", r.message
     assert "live oracle render" in r.reference  # no golden for this name
-    leftovers = [p for p in [marker, *(tmp_path / f"pwned{i}" for i in (2, 3, 4)), odd / "pwned",
-                             Path.cwd() / "pwned"] if p.exists()]
+    leftovers = [p for p in [*(d / f"pwned{i}" for d in (Path.cwd(), tmp_path, odd) for i in ("", 2, 3, 4))]
+                 if p.exists()]
     assert not leftovers
 
 
