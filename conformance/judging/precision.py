@@ -380,9 +380,11 @@ class Derived:
     """What the declared conventions change in judging one pair.
 
     ``ref``: the reference to compare against (clamped to the format's range, ambiguous
-    pixels taken from the frame); ``band_color_abs``: added to the texture band's color
-    tolerance; ``step`` and ``step_source``: the format's rounding bound; ``ambiguity``;
-    ``taken_px``: pixels taken from the frame; ``notes``: one line per change.
+    pixels taken from the frame); ``step`` and ``step_source``: the format's rounding
+    bound (also added to the texture band's color tolerance); ``ambiguity``;
+    ``taken_px``: ambiguous pixels whose coverage differs from the reference's;
+    ``ssim_loss``: 1 - SSIM of the reference rounded to the format; ``clamped``: the
+    reference was clamped to the format's range; ``notes``: one line per change.
     """
 
     ref: Frame
@@ -391,6 +393,7 @@ class Derived:
     ambiguity: Ambiguity | None = None
     taken_px: int = 0
     ssim_loss: float = 0.0
+    clamped: bool = False
     notes: list[str] = field(default_factory=list)
 
 
@@ -413,7 +416,7 @@ def derive(frame: Frame, ref: Frame, ref_scene: Scene, conv: Conventions, mirror
         c = np.clip(ref.color, 0.0, 1.0).astype(np.float32)
         if not np.array_equal(c, ref.color):
             out.notes.append(f"reference clamped to [0, 1], the range of {conv.color_format}")
-            out.ref = replace(ref, color=c)
+            out.ref, out.clamped = replace(ref, color=c), True
     out.step, out.step_source = color_step(conv.color_format, out.ref.color)
     if out.step and min(ref.color.shape[:2]) >= 7:
         q = quantize(out.ref.color, conv.color_format)
@@ -449,6 +452,8 @@ def thresholds(th: dict[str, dict[str, Any]], d: Derived) -> dict[str, dict[str,
         if d.step and k in COLOR_MAX_METRICS and t.get("max") is not None:
             t["max"] = float(t["max"]) + d.step
             t["source"] = f"{t['source']}; + {d.step:.3g}: {d.step_source}"
+            if d.clamped:
+                t["source"] += "; the reference clamped to [0, 1], the format's range"
         elif d.step and k == "psnr" and t.get("min") is not None:
             rms = 10.0 ** (-float(t["min"]) / 20.0) + d.step
             t["min"] = -20.0 * math.log10(rms)
