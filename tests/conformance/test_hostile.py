@@ -183,3 +183,24 @@ def test_forged_wire_message_is_refused_unread(attack):
     r = attack["res"]["WireForger"]
     assert r.verdict == "error" and "broke the protocol" in r.message and "'|O'" in r.message, r.message
     assert judge_module.judge is attack["judge_before"]
+
+
+def test_no_scene_makes_an_honest_candidate_look_like_an_oracle_caller(tmp_path):
+    """The flag is sys.modules after the render: unpickling any scene in a fresh worker-like
+    process must not import oracle.pipeline (else every candidate would be flagged)."""
+    import pickle
+    import subprocess
+    import sys
+
+    scenes = select_scenes(None)
+    for sf in scenes:
+        (tmp_path / f"{sf.name}.pkl").write_bytes(pickle.dumps(sf.scene))
+    code = ("import glob, pickle, sys\nimport conformance.renderers\n"
+            f"for p in sorted(glob.glob({str(tmp_path)!r} + '/*.pkl')):\n"
+            "    pickle.loads(open(p, 'rb').read())\n"
+            "    assert 'oracle.pipeline' not in sys.modules, p\n"
+            "print(len(glob.glob(" + repr(str(tmp_path)) + " + '/*.pkl')))\n")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert int(p.stdout) == len(scenes) >= 60
