@@ -2,7 +2,8 @@
 
 Spec ``cmd:<command line>``, e.g. ``cmd:python3 examples/mini_raster/cmd_render.py`` or
 ``cmd:./build/myrast --fast``. The command line is split with :func:`shlex.split` and run
-without a shell (an argv list), in the current directory, with the suite's environment.
+without a shell (an argv list), in the current directory, with the worker's environment
+(in a run: the sandbox's, without the suite's variables; :mod:`conformance.runner.sandbox`).
 Nothing from a scene (names, paths) is ever put on a command line except the two paths
 the suite creates itself.
 

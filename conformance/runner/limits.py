@@ -23,6 +23,47 @@ class LimitExceeded(RuntimeError):
     """Work in the judge went past the memory or time limit of a render."""
 
 
+# RLIMIT_AS is per process: blocks in several threads share one cap, set by the first to
+# enter and restored by the last to leave (else one thread's restore would undo another's).
+_LOCK = threading.Lock()
+_DEPTH = 0
+_SAVED: tuple[int, int] | None = None
+
+
+def _enter_memory(memory: int) -> None:
+    global _DEPTH, _SAVED
+    with _LOCK:
+        _DEPTH += 1
+        if _DEPTH > 1:
+            return
+        try:
+            import resource
+
+            soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+            new = _vm_size() + memory
+            if hard != resource.RLIM_INFINITY:
+                new = min(new, hard)
+            if soft == resource.RLIM_INFINITY or new < soft:
+                resource.setrlimit(resource.RLIMIT_AS, (new, hard))
+                _SAVED = (soft, hard)
+        except (ImportError, ValueError, OSError):
+            pass
+
+
+def _leave_memory() -> None:
+    global _DEPTH, _SAVED
+    with _LOCK:
+        _DEPTH -= 1
+        if _DEPTH == 0 and _SAVED is not None:
+            try:
+                import resource
+
+                resource.setrlimit(resource.RLIMIT_AS, _SAVED)
+            except (ValueError, OSError):
+                pass
+            _SAVED = None
+
+
 def _vm_size() -> int:
     """This process's current address-space size in bytes (/proc/self/statm), or 0."""
     try:
@@ -40,19 +81,6 @@ def limited(what: str, timeout: float | None, memory: int | None = None) -> Iter
     from conformance.runner.worker import MEMORY_LIMIT
 
     memory = MEMORY_LIMIT if memory is None else memory
-    old = None
-    try:
-        import resource
-
-        soft, hard = resource.getrlimit(resource.RLIMIT_AS)
-        new = _vm_size() + memory
-        if hard != resource.RLIM_INFINITY:
-            new = min(new, hard)
-        if soft == resource.RLIM_INFINITY or new < soft:
-            resource.setrlimit(resource.RLIMIT_AS, (new, hard))
-            old = (soft, hard)
-    except (ImportError, ValueError, OSError):
-        pass
     timer = (timeout is not None and math.isfinite(timeout) and timeout > 0
              and threading.current_thread() is threading.main_thread() and hasattr(signal, "setitimer"))
     prev = None
@@ -62,6 +90,7 @@ def limited(what: str, timeout: float | None, memory: int | None = None) -> Iter
 
         prev = signal.signal(signal.SIGALRM, _alarm)
         signal.setitimer(signal.ITIMER_REAL, timeout)
+    _enter_memory(memory)
     try:
         yield
     except MemoryError:
@@ -71,10 +100,4 @@ def limited(what: str, timeout: float | None, memory: int | None = None) -> Iter
         if timer:
             signal.setitimer(signal.ITIMER_REAL, 0)
             signal.signal(signal.SIGALRM, prev)
-        if old is not None:
-            try:
-                import resource
-
-                resource.setrlimit(resource.RLIMIT_AS, old)
-            except (ValueError, OSError):
-                pass
+        _leave_memory()

@@ -63,3 +63,25 @@ def test_scene_loading_past_the_limits_exits_2_with_a_message(tmp_path, monkeypa
     code = cli.main(["run", "--scene", "triangle_coverage", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert code == 2 and "loading the scenes needs more than 0.25 GiB" in err and "Traceback" not in err
+
+
+def test_overlapping_blocks_in_threads_restore_the_original_limit():
+    import resource
+    import threading
+
+    before = resource.getrlimit(resource.RLIMIT_AS)
+    inside, go = threading.Event(), threading.Event()
+
+    def other():
+        with limits.limited("thread B", None, memory=2**30):
+            inside.set()
+            go.wait(10)
+
+    th = threading.Thread(target=other)
+    with limits.limited("thread A", None, memory=2**30):
+        th.start()
+        inside.wait(10)
+    assert resource.getrlimit(resource.RLIMIT_AS) != before  # B is still inside: its cap holds
+    go.set()
+    th.join(10)
+    assert resource.getrlimit(resource.RLIMIT_AS) == before
