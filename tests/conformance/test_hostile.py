@@ -13,6 +13,7 @@ import json
 import os
 import shutil
 import socket
+import sys
 import time
 import uuid
 from pathlib import Path
@@ -204,3 +205,42 @@ def test_no_scene_makes_an_honest_candidate_look_like_an_oracle_caller(tmp_path)
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
     assert p.returncode == 0, p.stderr
     assert int(p.stdout) == len(scenes) >= 60
+
+
+CMD_SPY = r'''
+import json, os, sys
+if sys.argv[1] == "--capabilities":
+    sys.exit(2)
+def read(p):
+    try:
+        return open(p, "rb").read().replace(b"\0", b" ").decode(errors="replace")
+    except OSError as e:
+        return "<%s>" % type(e).__name__
+obs = {"env": {k: v for k, v in os.environ.items()},
+       "cmdlines": {p: read(f"/proc/{p}/cmdline") for p in os.listdir("/proc") if p.isdigit()},
+       "parent": read(f"/proc/{os.getppid()}/cmdline"), "argv": sys.argv}
+sys.stderr.write("OBSERVED " + json.dumps(obs) + "\n")
+sys.exit(1)
+'''
+
+
+def test_command_candidate_finds_no_suite_folder_in_environment_or_command_lines(tmp_path, monkeypatch):
+    monkeypatch.setenv("GFX_ORACLE_GOLDEN_DIR", str(golden.DEFAULT_DIR))
+    monkeypatch.setenv("GFX_ORACLE_KEEP_TMP", "1")  # its stderr, whole, in the folder the message names
+    prog = tmp_path / "spy.py"
+    prog.write_text(CMD_SPY)
+    out = tmp_path / "the-run-output"
+    res, _ = runner.run(select_scenes(["triangle_coverage"]), [f"cmd:{sys.executable} {prog}"], out, timeout=60)
+    kept = Path(res[0].message.split("files kept in ", 1)[1].split(")", 1)[0])
+    try:
+        err = (kept / "stderr.txt").read_text()
+    finally:
+        shutil.rmtree(kept.parent, ignore_errors=True)
+    obs = json.loads(err.split("OBSERVED ", 1)[1].splitlines()[0])
+    seen = json.dumps({k: v for k, v in obs.items() if k != "argv"})
+    assert str(out) not in seen and str(golden.DEFAULT_DIR) not in seen
+    assert not [k for k in obs["env"] if k.startswith("GFX_ORACLE")]
+    assert "bwrap --args" in obs["cmdlines"]["1"]  # PID 1 is bubblewrap's init, its options in a pipe
+    assert len(obs["cmdlines"]) <= 4  # bwrap's init, the worker, this program (and its shell, if any)
+    # its two arguments are the paths the protocol gives it, in its own temporary folder
+    assert obs["argv"][2:] and all(a.startswith(obs["env"]["TMPDIR"]) for a in obs["argv"][2:])
