@@ -416,9 +416,9 @@ def test_anisotropic_filtering_is_applied(pgx, avail):
 def test_unsupported_features_are_refused_and_na(pgx, avail):
     """What WebGPU's sampler has no mode for (clamp_to_border, bicubic, EWA, anisotropic
     with a nearest mag filter or a fractional maximum), sample counts lavapipe lacks, ssaa3
-    (its grid is not exact in 8 subpixel bits), analytic coverage, ray-traced shadows and
-    solid textures: render() raises
-    ValueError naming the field; the scenes that need them are n/a by capability."""
+    (its grid is not exact in 8 subpixel bits), analytic coverage and ray-traced shadows:
+    render() raises ValueError naming the field; the scenes that need them are n/a by
+    capability."""
     require(*avail)
     base = textured_quad(checker_texture())
     for kw, word in ((dict(wrap="clamp_to_border"), "wrap"), (dict(min_filter="anisotropic", mag_filter="nearest"), "anisotropic"),
@@ -434,12 +434,7 @@ def test_unsupported_features_are_refused_and_na(pgx, avail):
     shadowed = (DirectionalLight([0, -1, -1], [1, 1, 1], shadow=Shadow(method="ray")),)
     with pytest.raises(ValueError, match="shadow"):
         pgx.render(dataclasses.replace(base, lights=shadowed))
-    lit = textured_quad(checker_texture(), kind="blinn_phong")
-    m = lit.meshes[0]
-    solid = dataclasses.replace(m, material=dataclasses.replace(m.material, solid="marble"))
-    with pytest.raises(ValueError, match="solid"):
-        pgx.render(dataclasses.replace(lit, meshes=(solid,)))
-    for name, missing in (("texture_minification_ewa", ["texture.ewa"]), ("solid_texture_marble", ["solid_texture"]),
+    for name, missing in (("texture_minification_ewa", ["texture.ewa"]), ("siemens_star_analytic", ["analytic"]),
                           ("jaggies_analytic", ["analytic"]), ("shadow_directional_exact", ["shadow.ray"]),
                           ("shadow_spot_exact", ["shadow.ray"])):
         assert pgx.missing(load_scene(name).scene.requires) == missing
@@ -460,6 +455,24 @@ def test_map_scenes(pgx, avail, name, limit):
     report(name, f, o)
     assert mask_diff(f, o) == 0
     assert color_err(f, o).max() < limit
+
+
+@pytest.mark.parametrize("solid", ["marble", "wood"])
+def test_solid_textures(pgx, avail, solid):
+    """solid_texture_marble, and the same sphere in wood: mesh.wgsl's float32 port of
+    oracle.surface's Perlin noise (Perlin's permutation, fade, gradients), turbulence and
+    the two solid colors, multiplying k_d. Measured max abs: marble 4.7e-6, wood 7.4e-6; a
+    constant k_d instead would be off by the veins' contrast (> 0.1)."""
+    require(*avail)
+    sc = load_scene("solid_texture_marble").scene
+    m = sc.meshes[0]
+    sc = dataclasses.replace(sc, meshes=(dataclasses.replace(m, material=dataclasses.replace(m.material, solid=solid)),))
+    f, o = both(pgx, sc)
+    report(f"solid {solid}", f, o)
+    assert mask_diff(f, o) == 0
+    assert color_err(f, o).max() < 5e-5
+    plain = dataclasses.replace(sc, meshes=(dataclasses.replace(m, material=dataclasses.replace(m.material, solid=None)),))
+    assert color_err(pgx.render(plain), o).max() > 0.1
 
 
 def test_cube_envmap_differs_only_on_ties(pgx, avail):
@@ -656,7 +669,7 @@ def test_jaggies_ssaa4_scene(pgx, avail):
 
 # ---------------------------------------------------------------- 8. the canonical scenes
 def test_library_scenes_drawn(pgx, avail):
-    """The adapter draws (is not n/a on) at least half of the canonical scenes: 64 of 71."""
+    """The adapter draws (is not n/a on) at least half of the canonical scenes: 65 of 71."""
     from conformance.scene import scene_names
 
     drawn = [n for n in scene_names() if not pgx.missing(load_scene(n).scene.requires)]
@@ -786,7 +799,7 @@ def test_capabilities_are_the_tested_ones():
         "blinn_phong", "phong_shading", "gouraud_shading", "flat_shading", "msaa",
         "near_clip", "multiple_lights", "top_left_rule", "light.spot", "light.directional",
         "texture.nearest", "texture.bilinear", "texture.mipmap", "texture.anisotropic",
-        "ao_map", "normal_map", "bump", "envmap.latlong", "envmap.sphere", "envmap.cube", "shadow_map", "ssaa"})
+        "ao_map", "normal_map", "bump", "envmap.latlong", "envmap.sphere", "envmap.cube", "shadow_map", "ssaa", "solid_texture"})
 
 
 def test_frame_contract(pgx, avail):

@@ -27,6 +27,7 @@ from conformance.renderers.pygfx.scene_data import (
     index_array,
     lights_storage,
     object_uniform,
+    permutation_storage,
     shadow_plan,
     vertex_array,
     world_triangles,
@@ -109,13 +110,14 @@ class PygfxRenderer(Renderer):
     # ao_map, normal_map, bump, envmap.*: mesh.wgsl mirrors oracle.pipeline's maps.
     # shadow_map: shadow.wgsl's depth pass and mesh.wgsl's lookup (oracle.shadow's steps).
     # ssaa: K-times larger point sampling on the oracle's snap grid, box-averaged.
+    # solid_texture: mesh.wgsl's float32 port of oracle.surface's Perlin noise.
     capabilities: ClassVar[frozenset[str]] = frozenset({
         "coverage", "depth", "perspective", "orthographic", "vertex_color", "unlit",
         "blinn_phong", "phong_shading", "gouraud_shading", "flat_shading", "msaa",
         "near_clip", "multiple_lights", "top_left_rule", "light.spot", "light.directional",
         "texture.nearest", "texture.bilinear", "texture.mipmap", "texture.anisotropic",
         "ao_map", "normal_map", "bump", "envmap.latlong", "envmap.sphere", "envmap.cube",
-        "shadow_map", "ssaa",
+        "shadow_map", "ssaa", "solid_texture",
     })
     #: What this renderer's raster and output are (docs/RENDERERS.md, pygfx): WebGPU's
     #: framebuffer y points down from the top-left; Vulkan's standard 4x sample positions
@@ -311,6 +313,7 @@ class PygfxRenderer(Renderer):
             {"binding": 0, "resource": {"buffer": _buffer(device, globals_uniform(scene, grid), "UNIFORM")}},
             {"binding": 1, "resource": {"buffer": _buffer(device, lights_storage(scene), "STORAGE")}},
             {"binding": 2, "resource": shadow_maps.create_view(dimension="2d-array")},
+            {"binding": 3, "resource": {"buffer": _buffer(device, permutation_storage(), "STORAGE")}},
         ])
         draws = [self._mesh_draw(device, forward, mesh) for mesh in scene.meshes if len(mesh.indices)]
         rp = enc.begin_render_pass(

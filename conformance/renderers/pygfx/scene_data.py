@@ -26,6 +26,7 @@ MODE_UNLIT, MODE_VERTEX_COLOR, MODE_PHONG, MODE_GOURAUD, MODE_FLAT = range(5)
 _MODES = {"phong": MODE_PHONG, "gouraud": MODE_GOURAUD, "flat": MODE_FLAT}
 LIGHT_POINT, LIGHT_SPOT, LIGHT_DIRECTIONAL = range(3)
 ENV_KINDS = {"cube": 1, "latlong": 2, "sphere": 3}
+SOLIDS = {"marble": 1, "wood": 2}
 
 #: Texture filters by oracle name (oracle.scene.Texture): (min filter, mipmap filter).
 MIN_FILTERS = {
@@ -122,7 +123,7 @@ def object_uniform(mesh: Mesh) -> np.ndarray:
         mode = _MODES[m.shading]
     nm = np.zeros((4, 4))
     nm[:3, :3] = np.linalg.inv(mesh.model[:3, :3]).T
-    data = np.zeros(68, dtype=np.float32)
+    data = np.zeros(76, dtype=np.float32)
     u = data.view(np.uint32)
     data[0:16] = f32(mesh.model.T.ravel())
     data[16:32] = f32(nm.T.ravel())
@@ -136,7 +137,17 @@ def object_uniform(mesh: Mesh) -> np.ndarray:
     data[63] = m.bump_scale
     e = m.environment
     u[64:66] = [ENV_KINDS[e.kind] if e is not None else 0, int(e is not None and e.filter == "linear")]
+    u[66] = SOLIDS.get(m.solid, 0)
+    data[67] = m.solid_scale
+    data[68:76] = [*_vec4(m.solid_colors[0]), *_vec4(m.solid_colors[1])]
     return data
+
+
+def permutation_storage() -> np.ndarray:
+    """``perm``: oracle.surface.PERLIN_PERMUTATION twice, int32 (Perlin's reference table)."""
+    from oracle.surface import PERLIN_PERMUTATION
+
+    return np.ascontiguousarray(np.concatenate([PERLIN_PERMUTATION, PERLIN_PERMUTATION]), dtype=np.int32)
 
 
 def _unshared(mesh: Mesh) -> bool:
@@ -234,8 +245,6 @@ def check_scene(scene: Scene, max_side: int) -> tuple[int, int]:
                              f"max-texture-dimension-2d {max_side}")
     for mesh in scene.meshes:
         m = mesh.material
-        if m.solid is not None:
-            raise ValueError(f"mesh {mesh.name!r}: material.solid is not rendered by the pygfx adapter")
         for k in ("ao", "normal_map", "bump"):
             if getattr(m, k) is not None:
                 _check_map(f"mesh {mesh.name!r}, material.{k}", getattr(m, k), max_side)

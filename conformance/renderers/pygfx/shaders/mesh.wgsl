@@ -45,8 +45,10 @@ struct Object {
     bump_scale: f32,
     env_kind: u32,  // Material.environment: 0 none, 1 cube, 2 latlong, 3 sphere
     env_linear: u32,  // cube: 1 bilinear, 0 nearest
-    pad0: u32,
-    pad1: u32,
+    solid: u32,  // Material.solid: 0 none, 1 marble, 2 wood
+    solid_scale: f32,
+    solid_color0: vec4f,
+    solid_color1: vec4f,
 };
 
 // Shadow maps (oracle.shadow, seed "Shadow mapping", step 2): light i casts a mapped
@@ -73,6 +75,8 @@ struct Light {
 @group(0) @binding(0) var<uniform> g: Globals;
 @group(0) @binding(1) var<storage, read> lights: array<Light>;
 @group(0) @binding(2) var shadow_maps: texture_2d_array<f32>;
+// oracle.surface.PERLIN_PERMUTATION, twice (512 entries)
+@group(0) @binding(3) var<storage, read> perm: array<i32>;
 @group(1) @binding(0) var<uniform> obj: Object;
 // Material.texture: rgba32float, the oracle's own mip levels, rows uploaded bottom first
 // (uv (0, 0) is the image's bottom-left), the texture's filters and wrap mode; a 1 x 1
@@ -325,6 +329,64 @@ fn cube_fetch(stf: vec3f) -> vec3f {
 
 const PI: f32 = 3.14159265358979323846;
 
+// oracle.surface.perlin_noise: Perlin's improved noise (SIGGRAPH 2002), operation by
+// operation, in float32.
+fn fade(t: f32) -> f32 {
+    return t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
+}
+
+fn grad(hsh: i32, x: f32, y: f32, z: f32) -> f32 {
+    let h = hsh & 15;
+    let u = select(y, x, h < 8);
+    let v = select(select(z, x, h == 12 || h == 14), y, h < 4);
+    return select(-u, u, (h & 1) == 0) + select(-v, v, (h & 2) == 0);
+}
+
+fn perlin_noise(q: vec3f) -> f32 {
+    let fl = floor(q);
+    let ci = vec3i(fl) & vec3i(255);
+    let f = q - fl;
+    let u = fade(f.x);
+    let v = fade(f.y);
+    let w = fade(f.z);
+    let a = perm[ci.x] + ci.y;
+    let aa = perm[a] + ci.z;
+    let ab = perm[a + 1] + ci.z;
+    let b = perm[ci.x + 1] + ci.y;
+    let ba = perm[b] + ci.z;
+    let bb = perm[b + 1] + ci.z;
+    let x = f.x;
+    let y = f.y;
+    let z = f.z;
+    return mix(mix(mix(grad(perm[aa], x, y, z), grad(perm[ba], x - 1.0, y, z), u),
+                   mix(grad(perm[ab], x, y - 1.0, z), grad(perm[bb], x - 1.0, y - 1.0, z), u), v),
+               mix(mix(grad(perm[aa + 1], x, y, z - 1.0), grad(perm[ba + 1], x - 1.0, y, z - 1.0), u),
+                   mix(grad(perm[ab + 1], x, y - 1.0, z - 1.0), grad(perm[bb + 1], x - 1.0, y - 1.0, z - 1.0), u),
+                   v),
+               w);
+}
+
+// oracle.pipeline's solid_kd: marble (1 + sin(4 x + 4 turbulence(p))) / 2 with 4 octaves,
+// or wood frac(8 sqrt(x^2 + z^2) + 0.5 noise(p)), at p = x solid_scale, blending the two
+// solid colors; it multiplies k_d.
+fn solid_kd(x: vec3f) -> vec3f {
+    let q = x * obj.solid_scale;
+    var t: f32;
+    if obj.solid == 1u {
+        var turb = 0.0;
+        var scale = 1.0;
+        for (var i = 0; i < 4; i++) {
+            turb += abs(perlin_noise(q * scale)) / scale;
+            scale *= 2.0;
+        }
+        t = 0.5 * (1.0 + sin(4.0 * q.x + 4.0 * turb));
+    } else {
+        let r = 8.0 * length(q.xz) + 0.5 * perlin_noise(q);
+        t = r - floor(r);
+    }
+    return obj.solid_color0.rgb + t * (obj.solid_color1.rgb - obj.solid_color0.rgb);
+}
+
 // oracle.pipeline.reflection: reflectivity * env(reflect(-v, n)).
 fn reflection(x: vec3f, n: vec3f) -> vec3f {
     let v = normalize(g.cam_pos.xyz - x);
@@ -413,11 +475,15 @@ fn fs_main(in: VertexOut) -> FragmentOut {
         if obj.detail != 0u {
             n = detail_normal(n, in.uv, in.tangent, in.bitangent);
         }
+        var kd = obj.kd.rgb * texel;
+        if obj.solid != 0u {
+            kd = kd * solid_kd(in.world);  // as the oracle: k_d (times the texture) times the solid
+        }
         var occlusion = 1.0;
         if obj.ao != 0u {
             occlusion = textureSampleLevel(ao_tex, ao_samp, in.uv, 0.0).r;
         }
-        c = blinn_phong(in.world, n, obj.kd.rgb * texel, occlusion);
+        c = blinn_phong(in.world, n, kd, occlusion);
         if obj.env_kind != 0u {
             c += reflection(in.world, n);
         }
