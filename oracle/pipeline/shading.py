@@ -69,6 +69,13 @@ def exponent_clamped(p: float, param: float = 128.0) -> float:
     return min(p, float(param))
 
 
+@register("shading.exponent", "offset", param=True, default=1.0)
+def exponent_offset(p: float, param: float = 1.0) -> float:
+    """The shininess off by ``param`` (``p + param``; 1: an exponent off by one, as from a
+    loop that multiplies once too often): highlights a little narrower."""
+    return p + float(param)
+
+
 @register("shading.gate")
 def gate_textbook(gate: bool) -> bool:
     """The specular term gated by ``n . l > 0`` where the material asks for it (``specular_gate``)."""

@@ -131,6 +131,7 @@ SHOWN_BY = {
     ("shading.specular", "unnormalized_half"): "sphere_blinn_phong",
     ("shading.diffuse", "unclamped"): "sphere_blinn_phong",
     ("shading.exponent", "clamped"): "blinn_phong_specular_exponents",
+    ("shading.exponent", "offset"): "blinn_phong_specular_exponents",
     ("shading.gate", "on"): "blinn_phong_specular_gate_off",
     ("shading.gate", "off"): "blinn_phong_specular_gate",
     ("shading.terms", "no_ambient"): "sphere_blinn_phong",
@@ -408,6 +409,7 @@ def test_exponent_clamp_diffuse_clamp_and_reversed_light_match_their_closed_form
     sc = _lit_point(spec, light)
     np.testing.assert_allclose(_one(sc), math.cos(t / 2) ** 200, rtol=1e-3)  # v off +z by 1e-6 rad
     np.testing.assert_allclose(_one(sc, shading__exponent="clamped"), math.cos(t / 2) ** 128, rtol=1e-3)
+    np.testing.assert_allclose(_one(sc, shading__exponent="offset"), math.cos(t / 2) ** 201, rtol=1e-3)
     diff = S.Material(kind="blinn_phong", ka=[0.1] * 3, kd=[0.5] * 3, ks=[0.0] * 3, shininess=1.0)
     away = S.DirectionalLight(direction=[-math.sin(t), 0.0, math.cos(t)], intensity=[1.0] * 3)  # from behind
     sc = _lit_point(diff, away, ambient=(1.0, 1.0, 1.0))
