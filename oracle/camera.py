@@ -2,7 +2,7 @@
 
 Seed section "Viewing transformation" (model, view, projection; then "Screen").
 
-Conventions (DESIGN.md): right-handed, the camera at the origin looking down -z with +y
+Conventions (docs/CONVENTIONS.md): right-handed, the camera at the origin looking down -z with +y
 up. ``orthographic`` and ``persp_to_ortho`` take the seed's signed plane positions
 ``0 > n > f``. ``perspective`` takes positive distances and returns the seed's
 ``M_ortho @ M_persp->ortho`` times -1, the same projective map but with clip

@@ -5,18 +5,19 @@ distortion") or a cube map ("a vector maps to cube point along that direction; t
 is textured with 6 square texture maps"). It gives no formulas; the oracle uses:
 
 * cube maps: OpenGL 4.6 section 8.13, Table 8.19 (face selection and ``(s, t)``), with
-  ties between equal major axes broken Z, then Y, then X (D3D11; DESIGN.md, hard case 14);
+  ties between equal major axes broken Z, then Y, then X (D3D11; docs/CONVENTIONS.md;
+  hard case 14 of docs/HARD_CASES.md);
 * the latitude-longitude (equirectangular) map, convention stated in :func:`latlong_uv`;
 * the classic sphere map: OpenGL 2.1 section 2.11.4 (``GL_SPHERE_MAP``).
 
-Directions are 3-vectors on the last axis, right-handed, y up (DESIGN.md). They need not
+Directions are 3-vectors on the last axis, right-handed, y up (docs/CONVENTIONS.md). They need not
 be unit length; a zero direction raises ``ValueError``.
 
 Image layouts. Cube faces are (N, N[, C]) arrays stored image-style (row 0 = top) as
 cube-map face images are distributed, and per GL the face texel row is
 ``j = floor(t N)`` counted from the first row in memory: cube faces are *not* flipped
 (GL's cube-map ``t`` runs down the image as seen from inside the cube). The
-latitude-longitude and sphere-map images follow DESIGN.md's 2-D texture convention:
+latitude-longitude and sphere-map images follow the 2-D texture convention of docs/CONVENTIONS.md:
 ``(s, t) = (0, 0)`` is the image's bottom-left, texel row ``j`` lives at ``img[H-1-j]``.
 """
 
@@ -217,7 +218,7 @@ def cube_lookup(faces, direction: ArrayLike, filter: str = "linear") -> Array:
 def latlong_uv(direction: ArrayLike) -> tuple[Array, Array]:
     """Direction to latitude-longitude (equirectangular) ``(u, v)`` in [0, 1].
 
-    The seed's "spherical map" (no formula given). Convention (y up, DESIGN.md): azimuth
+    The seed's "spherical map" (no formula given). Convention (y up, docs/CONVENTIONS.md): azimuth
     ``phi = atan2(x, -z)`` measured from -z (the default camera's view direction) towards
     +x, polar angle ``theta`` from +y; ``u = 1/2 + phi / (2 pi)``, ``v = 1 - theta / pi``.
     So the image centre is -z, u grows to the right (+x at u = 3/4), the top row is +y.
@@ -256,7 +257,7 @@ def _lookup2d(img: Array, s: Array, t: Array, filt: str, wrap_s: str, wrap_t: st
     h, w = img.shape[:2]
 
     def fetch(i, j):
-        return img[h - 1 - j, i]  # DESIGN.md: t = 0 is the bottom row
+        return img[h - 1 - j, i]  # docs/CONVENTIONS.md: t = 0 is the bottom row
 
     return _fetch_filter(fetch, s, t, w, h, filt, wrap_s, wrap_t)
 

@@ -394,7 +394,7 @@ def marching_cubes(
 ) -> tuple[Array, NDArray[np.int64], Array]:
     """Triangle mesh of ``f = 0`` by marching cubes (skimage.measure.marching_cubes, Lewiner).
 
-    Not in the seed; for renderers that only take meshes (DESIGN.md). ``f`` is sampled on
+    Not in the seed; for renderers that only take meshes (docs/CONVENTIONS.md, "Implicit geometry"). ``f`` is sampled on
     a regular grid of ``resolution`` points per axis (int or 3 ints, >= 2) spanning
     ``bounds = ((xmin, ymin, zmin), (xmax, ymax, zmax))``, grid points included.
 

@@ -7,14 +7,14 @@ their light depth with the map (:func:`shadow_test`): equal means visible, large
 blocked. The seed's problem 3 ("equality comparison of floating point depth values ...
 scale, bias, tolerance"; shadow acne) is handled with GL's depth offset: visible iff
 ``d_light <= map + bias``, ``bias = constant + slope_factor * m`` (OpenGL 4.6 section
-14.6.5, eq. 14.13; DESIGN.md), optionally filtered by percentage-closer filtering
+14.6.5, eq. 14.13; docs/CONVENTIONS.md), optionally filtered by percentage-closer filtering
 (:func:`pcf`, Reeves, Salesin and Cook 1987).
 
 The truth the map is measured against is :func:`ray_visible`: a shadow ray per point,
 with the watertight ray-triangle test of Woop, Benthin and Wald (JCGT 2013) and a tie
 rule that makes a ray through a shared edge or vertex hit exactly one triangle.
 
-Conventions (DESIGN.md): light window coordinates like the camera's: x right, y up,
+Conventions (docs/CONVENTIONS.md): light window coordinates like the camera's: x right, y up,
 ``[-1, 1]^2 -> [0, W] x [0, H]``, texel (x, y) centred at ``(x + 0.5, y + 0.5)``, depth
 ``d = (1 - z_ndc) / 2`` in [0, 1] (small = closer); maps are stored image-style,
 ``map[H - 1 - y, x]``, cleared to 1.0 (glClearDepth's default).

@@ -91,7 +91,7 @@ def sample_function_2d(
     ``image[x, y] = f(x + 0.5, y + 0.5)`` for ``0 <= x < width``, ``0 <= y < height``.
 
     Screen y is up (seed "Screen"); the result is stored image-style, row 0 at the top,
-    so sample ``(x, y)`` is ``img[height - 1 - y, x]`` (DESIGN "Viewport").
+    so sample ``(x, y)`` is ``img[height - 1 - y, x]`` (docs/CONVENTIONS.md, "Viewport, pixels and images").
 
     >>> sample_function_2d(lambda x, y: 10 * y + x, 3, 2).tolist()
     [[15.5, 16.5, 17.5], [5.5, 6.5, 7.5]]

@@ -1,7 +1,7 @@
 """Textures that affect shading: seed "Applications of textures" (bump, normal and
 displacement mapping; 3D procedural noise and solid textures; ambient occlusion maps).
 
-Height and AO images follow DESIGN.md's texture convention: image-style arrays (row 0 =
+Height and AO images follow the texture convention of docs/CONVENTIONS.md: image-style arrays (row 0 =
 top) with ``(u, v) = (0, 0)`` at the bottom-left, so texel ``(i, j)`` (``i`` along u,
 ``j`` along v) lives at ``img[H-1-j, i]``. Vectors are on the last axis, float64.
 """

@@ -7,7 +7,7 @@ a mipmap for "fast, approximate, square range queries", its level ``D = log2 L``
 trilinear between levels; ripmaps / summed-area tables for axis-aligned rectangles; EWA
 for irregular footprints). Where it is silent the oracle follows the specs:
 
-* coordinates (DESIGN "Textures"): uv ``(0, 0)`` is the image's bottom-left, ``s``
+* coordinates (docs/CONVENTIONS.md, "Textures"): uv ``(0, 0)`` is the image's bottom-left, ``s``
   across, ``t`` up. Texture arrays are (H, W) or (H, W, C) floats stored image-style,
   row 0 at the top, so the texel with integer coordinates ``(i, j)`` (``j`` counted
   from the bottom) is ``texture[H - 1 - j, i]``;

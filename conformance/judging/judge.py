@@ -46,7 +46,7 @@ _FLOORS: dict[str, float] = {}
 
 def _aliasing(sf: SceneFile, frame: Frame) -> dict[str, float]:
     """AE (dB) against the scene's band-limited reference, with the null-test floor beside it
-    (notes/metrics.md: values within 3 dB of the floor count as alias-free)."""
+    (docs/METRICS.md: values within 3 dB of the floor count as alias-free)."""
     ref = golden.load_reference(sf)
     if ref is None or min(frame.color.shape[:2]) < 8:
         return {}

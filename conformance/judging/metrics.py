@@ -1,8 +1,8 @@
-"""Image metrics used by scene checks (see ../shared/notes/metrics.md).
+"""Image metrics used by scene checks (definitions and measurements: docs/METRICS.md).
 
 Every metric takes float arrays in image order (row 0 at the top). Colors are linear
 unless a metric says otherwise: SSIM runs on sRGB-encoded values clipped to [0, 1]
-(DESIGN.md: "FLIP-LDR and SSIM take sRGB-encoded [0,1]").
+(docs/CONVENTIONS.md, "Shading": FLIP-LDR and SSIM take sRGB-encoded [0, 1]).
 """
 
 from __future__ import annotations
@@ -118,7 +118,7 @@ def compare(test: Frame, ref: Frame) -> tuple[dict[str, float], dict[str, NDArra
 
 
 # =========================================================================== spectral metrics
-# Definitions: ../shared/notes/metrics.md ("AE", "ZP-OOB", "SFR"). Frequencies are in cycles
+# Definitions: docs/METRICS.md ("AE", "ZP-OOB", "SFR"). Frequencies are in cycles
 # per pixel throughout.
 
 #: Rec. 709 / sRGB luma weights for linear RGB (ITU-R BT.709-6, item 3.2).
@@ -243,7 +243,7 @@ def _radial_mean(power: NDArray) -> tuple[NDArray, NDArray]:
 def aliasing_energy(test: NDArray, ref: NDArray, ref_mtf=None) -> AliasingResult:
     """Blur-compensated aliasing energy AE of ``test`` against a well-filtered ``ref``.
 
-    Definition (shared/notes/metrics.md, "AE"), on linear luminance (:func:`luminance`):
+    Definition (docs/METRICS.md, "AE"), on linear luminance (:func:`luminance`):
 
     1. ``w = tukey(N0, 0.25) (x) tukey(N1, 0.25)`` (separable Tukey window, alpha 0.25);
     2. ``x~ = (x - sum(w x) / sum(w)) w`` for x in {t, r}; ``T = FFT2(t~)``, ``R = FFT2(r~)``;
@@ -323,7 +323,7 @@ def aliasing_floor(ref: NDArray, shift: tuple[float, float] = (0.25, 0.25), ref_
 
     An alias-free image differs from the reference only by a shift, which the LSI fit
     should absorb; what is left is the metric's own floor. Report it beside every AE and
-    treat AE within 3 dB of the floor as alias-free (shared/notes/metrics.md). The window
+    treat AE within 3 dB of the floor as alias-free (docs/METRICS.md, "Null test"). The window
     is applied after the shift, so the floor grows with the shift as ``|shift|^2`` (about
     6 dB per doubling) and with the image content under the window's taper (measured at
     128^2 with a Lanczos-3 reference: edge -39 dB, checkerboard -33 dB, zone plate -24 dB).
@@ -343,7 +343,7 @@ def _zone_r2(n: int, ss: int) -> NDArray[np.float64]:
 def zone_plate(n: int, k: float | None = None, ss: int = 1) -> NDArray[np.float64]:
     """Zone plate ``I = 0.5 + 0.5 cos(pi k r^2)``, n x n, r in px from the image center,
     ``k = 1.5 / n`` by default, so the local frequency ``f = k r`` (cycles/px) reaches the
-    Nyquist limit 0.5 at ``r = n / 3`` and 1.06 in the corners (shared/notes/metrics.md,
+    Nyquist limit 0.5 at ``r = n / 3`` and 1.06 in the corners (docs/METRICS.md,
     "ZP-OOB"). ``ss = 1`` samples pixel centers (point sampling); ``ss = K`` averages a
     K x K ordered grid per pixel (box-filtered supersampling, K^2 samples per pixel).
     """
@@ -361,7 +361,7 @@ def zone_plate_oob(test: NDArray, k: float | None = None) -> float:
     ``test`` is a rendering of :func:`zone_plate` (n x n, luminance or RGB). Where the
     local frequency ``k r`` exceeds 0.7 cycles/px an ideally filtered image is flat 0.5
     (ZP-OOB 0); point sampling keeps the full-contrast aliases (about 0.71 = 1/sqrt 2).
-    Source: shared/notes/metrics.md, "ZP-OOB".
+    Source: docs/METRICS.md, "ZP-OOB".
     """
     t = luminance(test)
     if t.shape[0] != t.shape[1]:
@@ -398,7 +398,7 @@ def slanted_edge_sfr(img: NDArray, angle_deg: float, center: tuple[float, float]
                      half_width: float = 16.0, bin_width: float = 0.25) -> SFRResult:
     """Spatial frequency response of a straight edge at a known angle, ISO 12233 style.
 
-    Geometry (DESIGN.md screen convention, y up, pixel (x, y) centered at (x+0.5, y+0.5),
+    Geometry (docs/CONVENTIONS.md screen convention, y up, pixel (x, y) centered at (x+0.5, y+0.5),
     stored at ``img[H-1-y, x]``): the edge is the line through ``center`` (default the
     image center (W/2, H/2)) with direction ``(cos a, sin a)``, ``a = angle_deg`` from the
     +x axis; the signed distance of a pixel center is ``d = -(x-cx) sin a + (y-cy) cos a``.
@@ -409,7 +409,7 @@ def slanted_edge_sfr(img: NDArray, angle_deg: float, center: tuple[float, float]
     2. LSF = central-difference derivative of the ESF x Hamming window centered on the edge;
     3. ``SFR(f) = |FFT(LSF)| / |FFT(LSF)(0)|``, f = k / (M bin_width) cycles/px;
     4. ``MTF50``: first f with SFR <= 0.5; ``SFR_hi = sum_{0.5 < f <= 1} SFR^2 /
-       sum_{0 < f <= 0.5} SFR^2`` (shared/notes/metrics.md, "SFR": point ~0.71, 4x4 ~0.16).
+       sum_{0 < f <= 0.5} SFR^2`` (docs/METRICS.md, "SFR": point ~0.71, 2x2 ~0.16).
     The SFR is the magnitude, so the edge's polarity does not matter. The derivative's own
     response, ``cos(pi f bin_width)``, is not divided out (it is why a perfect step has
     SFR_hi ~0.72 rather than 1).
@@ -456,7 +456,7 @@ def slanted_edge_sfr(img: NDArray, angle_deg: float, center: tuple[float, float]
 
 
 def rel_mse(v: NDArray, r: NDArray) -> float:
-    """Relative MSE ``mean((v - r)^2 / (r + 0.01)^2)`` (shared/notes/metrics.md, "Monte Carlo
+    """Relative MSE ``mean((v - r)^2 / (r + 0.01)^2)`` (docs/METRICS.md, "Monte Carlo
     renders"; the 0.01 keeps dark pixels from dominating).
 
     >>> round(rel_mse(np.array([1.01]), np.array([0.99])), 12)
@@ -486,7 +486,7 @@ class ZTestResult:
 def z_test(mean: NDArray, ref: NDArray, var: NDArray, spp: int, alpha: float = 0.01,
            required: float = 0.9975, var_floor: float = 1e-4) -> ZTestResult:
     """Per-pixel two-sided Z-test of a Monte Carlo estimate against a reference (Mitsuba 3's
-    render tests, shared/notes/metrics.md and peers.md).
+    render tests; docs/METRICS.md).
 
     ``z = |mean - ref| sqrt(spp / max(var, var_floor))`` with ``var`` the per-sample variance
     (the estimator's variance is var / spp; Mitsuba floors it at 1e-4), ``p = 2 (1 - Phi(z))``.

@@ -5,7 +5,7 @@ Scenes with ``reference = "lanczos3"`` (or ``"gaussian"``) also get the image th
 approximates: the scene rendered at ``FACTOR`` x ``FACTOR`` point samples per pixel (64),
 textures sampled bilinearly without mipmaps (the footprint integral by supersampling),
 then filtered with Lanczos-3 (or a Gaussian, sigma 0.5 px) and downsampled
-(:func:`oracle.signal.downsample_filtered`). notes/metrics.md: the reference must not be
+(:func:`oracle.signal.downsample_filtered`). docs/METRICS.md: the reference must not be
 box-filtered, or it hides the box filter's own aliasing. Aliasing energy and the
 speed-vs-error ladders are scored against it.
 """

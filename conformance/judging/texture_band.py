@@ -110,7 +110,7 @@ class BandSettings:
     piecewise-linear ``log2approx(x) = exponent + mantissa - 1``, which is below log2 by
     up to 0.0861, so lambda is low by up to 0.0431 (measured on this machine: a per-quad
     coarse-derivative model with that log2 reproduces llvmpipe's lambda to 2.5e-4;
-    ``shared/notes/renderers.md`` quotes max 0.046 against the exact formula). Plus
+    the error of that approximation against the exact formula is at most 0.046). Plus
     2^-8 for a lambda carried with 8 fractional bits (the trilinear weight): 0.048,
     rounded up. A GL that applied the same log2 to rho itself would need 0.09.
     ``position_ulps`` (16): the oracle evaluates uv on the exact (unsnapped) triangle, as

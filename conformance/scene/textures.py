@@ -28,7 +28,7 @@ def checker(width: int, height: int, checks: int, c0, c1) -> NDArray[np.float64]
 
 
 def zone_plate(width: int, height: int) -> NDArray[np.float64]:
-    """I = 0.5 + 0.5 cos(pi k r^2), k = 1.5 / N (notes/metrics.md), gray, centered."""
+    """I = 0.5 + 0.5 cos(pi k r^2), k = 1.5 / N (docs/METRICS.md, "ZP-OOB"), gray, centered."""
     n = max(width, height)
     y, x = np.mgrid[0:height, 0:width]
     r2 = (x + 0.5 - width / 2) ** 2 + (y + 0.5 - height / 2) ** 2

@@ -17,7 +17,7 @@ from oracle.raster import analytic_coverage_fast, parse_samples
 from oracle.scene import Scene
 from oracle.signal import downsample_filtered, resample_matrix
 
-#: Minimum number of timed runs per point (after the warm-up); metrics.md asks for >= 5.
+#: Minimum number of timed runs per point (after the warm-up); a median needs >= 5 (docs/METRICS.md).
 MIN_REPEATS = 5
 
 #: Lanczos lobes of the reference filter.

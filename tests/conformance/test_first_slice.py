@@ -1,6 +1,6 @@
 """The first slice end to end: three scenes x (oracle, pyrender, Mitsuba), real renders.
 
-Done-when of issue 2: all 9 pairs pass; 0 differing coverage pixels for pyrender and
+What it must show: all 9 pairs pass; 0 differing coverage pixels for pyrender and
 Mitsuba on triangle_coverage; SSIM >= 0.999 (pyrender) and >= 0.99 (Mitsuba) on
 sphere_blinn_phong; depth within 1e-3 relative on cube_depth.
 """

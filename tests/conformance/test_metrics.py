@@ -4,7 +4,7 @@ Expected values come from closed forms (PSNR, relMSE, IoU, the SFR of a perfect 
 of a box filter, the RMS of a cosine), from an independent implementation (Wang et al.'s
 SSIM written out here, scikit-image), or from orderings the definitions imply (more
 samples per pixel alias less; blur is not aliasing). Bounds on measured magnitudes are
-generous and say where they come from (shared/notes/metrics.md).
+generous and say where they come from (docs/METRICS.md).
 
 Test images are rendered here: box-filtered K x K supersampling with
 ``oracle.raster.coverage_mask`` / a function sampled on the same grid, and references

@@ -1,4 +1,4 @@
-"""The report of a full run (issue 7's bar): every canonical scene, the oracle, pyrender,
+"""The report of a full run: every canonical scene, the oracle, pyrender,
 Mitsuba and the example candidate ``mini`` (installed as an outside package, entry point
 ``gfx_oracle.renderers``), plus the quick sweep ``make run`` adds for the speed page,
 checked in real headless Chromium.
@@ -25,7 +25,7 @@ from conformance.scene import scene_names, select_scenes
 
 CHROMIUM = shutil.which("chromium")
 RENDERERS = ["oracle", "pyrender", "mitsuba", "mini"]
-MAX_BYTES = 50 * 2**20  # issue 7: "weighs under 50 MB"
+MAX_BYTES = 50 * 2**20  # a report a browser opens quickly: under 50 MB
 
 
 @pytest.fixture(scope="module")
@@ -53,11 +53,11 @@ def test_full_run_is_complete_without_errors(full_run):
     names = scene_names()
     assert {(r.scene, r.renderer) for r in results} == {(s, r) for s in names for r in RENDERERS}
     bad = [(r.scene, r.renderer, r.verdict, r.message[:80]) for r in results if r.verdict in ("error", "unavailable")]
-    assert bad == []  # issue 5: no error and no unavailable
+    assert bad == []  # a full run has no error and no unavailable
     assert all(r.verdict == "pass" for r in results if r.renderer == "oracle")
     drawn = {k: sum(r.renderer == k and r.verdict in ("pass", "fail") for r in results) / len(names)
              for k in ("pyrender", "mitsuba")}
-    assert drawn["pyrender"] >= 0.8 and drawn["mitsuba"] >= 0.6, drawn  # issue 5's bars
+    assert drawn["pyrender"] >= 0.8 and drawn["mitsuba"] >= 0.6, drawn  # the share of scenes each real renderer must draw
     for r in results:  # every n/a says why
         assert r.verdict != "n/a" or r.message.startswith("renderer lacks: "), (r.scene, r.renderer, r.message)
     assert len(list((out / "scenes").glob("*.html"))) == len(names)

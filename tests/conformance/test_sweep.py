@@ -73,7 +73,7 @@ def test_sweep_writes_sweep_json_plots_and_tables(jaggies_sweep):
 def test_ae_falls_with_msaa_count_on_jaggies(jaggies_sweep):
     """Each doubling of the MSAA count estimates every edge pixel's coverage with about
     twice as many levels, so AE must not rise by more than 1 dB from one level to the
-    next, unless both are within 3 dB of the floor (alias-free, notes/metrics.md).
+    next, unless both are within 3 dB of the floor (alias-free, docs/METRICS.md).
     Measured: point -22.0, msaa2 -26.3, msaa4 -30.5, msaa8 -31.5, msaa16 -35.2 dB
     (floor -32.0 dB)."""
     _, doc = jaggies_sweep
