@@ -118,8 +118,9 @@ def render(scene: Scene, variants: Variants | None = None, variant: Mapping[str,
     if "face_id" in aovs:
         aovs["face_id"] = np.where(np.isnan(aovs["face_id"]), -1, aovs["face_id"]).astype(np.int64)
     out_color = v.fn("output.quantize")(v.fn("output.encoding")(out_color))
-    return Frame(color=out_color.astype(np.float32), depth=out_depth.astype(np.float32), aovs=aovs,
-                 passes=passes, work=work)
+    with np.errstate(over="ignore" if v else "warn"):  # a variant's colors may exceed float32 (then inf)
+        color32 = out_color.astype(np.float32)
+    return Frame(color=color32, depth=out_depth.astype(np.float32), aovs=aovs, passes=passes, work=work)
 
 
 def _shade(scene: Scene, meshdata: list[Vertices], prims: Primitives, ras: Raster, pts: SurfacePoints,

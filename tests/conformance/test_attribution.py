@@ -150,3 +150,50 @@ def test_without_reference_aovs_surface_errors_stay_unattributed_and_say_why():
     assert "the reference has no AOVs" in fs[-1].message
     live = attribution.attribute(M.FlatNormals().render(sf.scene), render(sf.scene), sf.scene)
     assert attribution.primary_stage(live) == "shading"
+
+
+def _as_candidate(frame: Frame) -> Frame:
+    """What a candidate returns: color, depth and the coverage mask, no AOVs."""
+    return Frame(color=frame.color, depth=frame.depth, aovs={"mask": frame.aovs["mask"]})
+
+
+#: (scene, variant of the oracle's pipeline, the stage and hypothesis attribution must name)
+VARIANT_CASES = [
+    ("perspective_correct_colors", {"interpolation.perspective": "divide_by_w"}, "interpolation", "divide_by_w"),
+    ("barycentric_colors", {"interpolation.perspective": "permuted"}, "interpolation", "permuted"),
+    ("sphere_blinn_phong", {"shading.specular": "unnormalized_half"}, "shading", "unnormalized_half"),
+    ("sphere_blinn_phong", {"shading.diffuse": "unclamped"}, "shading", "unclamped_lambert"),
+    ("blinn_phong_specular_exponents", {"shading.exponent": "clamped"}, "shading", "exponent_clamped"),
+    ("shadow_directional_map", {"lights.incident": "reversed_directional"}, "shading", "reversed_light"),
+    ("envmap_cube_reflection", {"environment.cube": "mirrored_face"}, "environment", "cube_face_mirrored"),
+    ("envmap_latlong", {"environment.latlong": "azimuth_shift"}, "environment", "latlong_azimuth"),
+    ("texture_minification_trilinear", {"texturing.pyramid": "decimation"}, "texture", "mip_decimation"),
+    ("texture_magnification_nearest", {"texturing.coords": "half_texel"}, "texture", "half_texel"),
+    ("shadow_directional_exact", {"shadows.ray_offset": "none"}, "shadow", "shadow_0"),
+    ("sphere_blinn_phong", {"output.encoding": "srgb"}, "output", "srgb"),
+]
+
+
+@pytest.mark.parametrize("name, variant, stage, hypothesis", VARIANT_CASES,
+                         ids=[f"{c[0]}-{next(iter(c[1].values()))}" for c in VARIANT_CASES])
+def test_a_renderer_differing_by_one_variant_is_attributed_to_that_variant(name, variant, stage, hypothesis):
+    """The oracle with one stage's formula changed, judged as a candidate (no AOVs): the cause
+    is named exactly, and it explains nearly all of the difference."""
+    sf = load_scene(name)
+    fs = attribution.attribute(_as_candidate(render(sf.scene, variant=variant)), render(sf.scene), sf.scene)
+    assert fs and fs[0].stage == stage and fs[0].hypothesis == hypothesis, attribution.summary(fs)
+    assert attribution.primary_stage(fs) == stage
+    assert fs[0].pixels >= 0.9 * sum(f.pixels for f in fs)
+
+
+def test_a_difference_below_the_default_tolerance_is_still_explained():
+    """8-bit output differs by at most 1/510 (under the 0.01 default): attribution lowers its
+    tolerance instead of reporting nothing, and names the quantization."""
+    sf = load_scene("sphere_blinn_phong")
+    ref = render(sf.scene)
+    test = _as_candidate(render(sf.scene, variant={"output.quantize": "unorm8"}))
+    assert np.abs(test.color - ref.color).max() < attribution.COLOR_TOL
+    assert attribution.attribute(test, ref, sf.scene, color_tol=attribution.COLOR_TOL) == []  # as fixed before
+    fs = attribution.attribute(test, ref, sf.scene)
+    assert [f.hypothesis for f in fs] == ["unorm8"] and fs[0].stage == "output"
+    assert "below attribution's default tolerance" in fs[0].message and fs[0].values["color_tol"] < 1e-3
