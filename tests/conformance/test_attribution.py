@@ -197,3 +197,35 @@ def test_a_difference_below_the_default_tolerance_is_still_explained():
     fs = attribution.attribute(test, ref, sf.scene)
     assert [f.hypothesis for f in fs] == ["unorm8"] and fs[0].stage == "output"
     assert "below attribution's default tolerance" in fs[0].message and fs[0].values["color_tol"] < 1e-3
+
+
+def _slanted_intersection_msaa4():
+    """Two quads filling the image and crossing along a slanted line, under msaa4."""
+    from oracle import scene as S
+    from oracle.primitives import quad
+
+    p, f, _ = quad(2.0, 2.0)
+    cam = S.Camera(eye=[0, 0, 2], target=[0, 0, 0], up=[0, 1, 0], kind="orthographic", ortho_height=2.0,
+                   near=0.5, far=10)
+    tilted = p * [1, 1, 0] + np.c_[np.zeros(4), np.zeros(4), 0.3 * p[:, 0] + 0.1 * p[:, 1]]
+    a = S.Mesh("a", tilted, f, S.Material(kind="unlit", color=[1.0, 0.0, 0.0]))
+    b = S.Mesh("b", p * [1, 1, 0], f, S.Material(kind="unlit", color=[0.0, 1.0, 0.0]))
+    return S.Scene("x", 32, 32, cam, (a, b), samples="msaa4")
+
+
+RASTER_CASES = [
+    ("transform_composition_2d", {"raster.fill_rule": "top_right"}, "coverage", "fill_rule_top_right"),
+    ("jaggies_msaa4", {"raster.sample_positions": "mirrored"}, "coverage", "samples_mirrored"),
+    ("jaggies_msaa4", {"resolve.average": "gamma"}, "coverage", "gamma_resolve"),
+    ("jaggies_ssaa4", {"resolve.average": "gamma"}, "coverage", "gamma_resolve"),
+    ("slanted", {"depth.msaa_position": "pixel_center"}, "depth", "depth_at_pixel_center"),
+]
+
+
+@pytest.mark.parametrize("name, variant, stage, hypothesis", RASTER_CASES,
+                         ids=[f"{c[0]}-{next(iter(c[1].values()))}" for c in RASTER_CASES])
+def test_a_fill_rule_sample_pattern_or_resolve_variant_is_named(name, variant, stage, hypothesis):
+    """Not "edges inclusive" nor "antialiasing differs": the rule the frame was drawn with."""
+    sc = _slanted_intersection_msaa4() if name == "slanted" else load_scene(name).scene
+    fs = attribution.attribute(_as_candidate(render(sc, variant=variant)), render(sc), sc)
+    assert [(f.stage, f.hypothesis) for f in fs] == [(stage, hypothesis)], attribution.summary(fs)

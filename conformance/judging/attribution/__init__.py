@@ -10,7 +10,8 @@ run. The surface stages' hypotheses are variants of the oracle's own pipeline st
 prediction is what that changes; attribution keeps no copy of the pipeline.
 
 Stages and their hypotheses. A pixel is claimed once, in this order: the whole-image
-shift, the output encoding, edge coverage or geometry, antialiased edges, depth, the surface stages
+shift, the output encoding, a fill rule, sample pattern or resolve rendered whole, edge
+coverage or geometry, antialiased edges, depth, the surface stages
 (interpolation, texture, environment, shading, shadow: tried together), shared-edge
 ownership.
 
@@ -20,7 +21,10 @@ ownership.
     cracks on shared edges, a common sub-pixel displacement direction = a sample offset);
     antialiased edge pixels that differ (sample pattern, resolve); pixels on an edge
     shared by two triangles showing the other triangle (fill rule); samples off the pixel
-    center (``raster.sample_positions = offset``, point sampling).
+    center (``raster.sample_positions = offset``, point sampling). Before those, the
+    oracle rendered whole with another fill rule (edges inclusive, top-right,
+    bottom-left), under MSAA a mirrored or collapsed sample pattern, and a gamma-space
+    resolve: a rule is named only when it reproduces the pixels (color and mask).
 ``geometry``
     coverage differences reaching beyond the reference's edge pixels (vertex transform,
     projection, clipping or the mesh), and depths on agreeing pixels that match no
@@ -28,7 +32,8 @@ ownership.
 ``depth``
     where coverage agrees and depth differs, the test depth compared with every surface
     on the pixel's camera ray (exact ray casts of the scene): the farthest surface
-    winning means an inverted depth test; depths matching no surface, a wrong depth value.
+    winning means an inverted depth test; depths matching no surface, a wrong depth value;
+    under MSAA, depth evaluated once at the pixel center (rendered whole, as above).
 ``interpolation``
     affine (screen-space) weights, perspective correction by w instead of 1/w, or the
     weights permuted (``interpolation.perspective``).

@@ -12,7 +12,7 @@ from scipy import ndimage
 from conformance.judging import metrics
 from conformance.judging.attribution.findings import Finding
 from conformance.judging.attribution.surface import OFFSETS, SurfaceModel, at, pct
-from oracle.pipeline import registry, setup, world_triangles
+from oracle.pipeline import registry, render, setup, world_triangles
 from oracle.raster import parse_samples
 from oracle.scene import Frame, Scene
 from oracle.shadow import ray_triangle_hits
@@ -102,6 +102,7 @@ class _Analysis:
             return []
         self._shift()
         self._output()
+        self._raster_variants()
         self._coverage()
         self._partial()
         self._depth()
@@ -179,6 +180,54 @@ class _Analysis:
         self.claim("output", name, ok, lambda n: (
             f"{text} explains {n} of the {self.ndiff} differing pixels ({pct(n, self.npx)} of the image): the "
             "frame must hold linear float colors"))
+
+    # ------------------------------------------------------------------ raster variants
+    def _raster_variants(self) -> None:
+        """Rasterization and resolve variants rendered whole (another fill rule; under MSAA a
+        mirrored or collapsed sample pattern, depth at the pixel center, a gamma-space resolve):
+        one claims the differing pixels whose color (and coverage mask, when the test has one)
+        it reproduces, if it reproduces at least :data:`PRECISION` of the pixels it changes."""
+        cands = [("coverage", "fill_rule_inclusive", "no fill rule (edges inclusive)",
+                  {"raster.fill_rule": "inclusive"}),
+                 ("coverage", "fill_rule_top_right", "the top-right fill rule instead of top-left",
+                  {"raster.fill_rule": "top_right"}),
+                 ("coverage", "fill_rule_bottom_left", "the bottom-left fill rule (a y axis the other way)",
+                  {"raster.fill_rule": "bottom_left"})]
+        if self.kind == "msaa" and self.n_samples > 1:
+            cands += [("coverage", "samples_mirrored", "the sample pattern mirrored vertically (y down instead of up)",
+                       {"raster.sample_positions": "mirrored"}),
+                      ("depth", "depth_at_pixel_center", "depth evaluated once at the pixel center for every sample",
+                       {"depth.msaa_position": "pixel_center"}),
+                      ("coverage", "samples_at_center", "every sample at the pixel center (no sample pattern)",
+                       {"raster.sample_positions": "center"}),
+                      ("coverage", "gamma_resolve", "the samples resolved in gamma space (mean(c^2.2)^(1/2.2))",
+                       {"resolve.average": "gamma"})]
+        elif self.n_samples > 1:
+            cands.append(("coverage", "gamma_resolve", "the samples resolved in gamma space (mean(c^2.2)^(1/2.2))",
+                          {"resolve.average": "gamma"}))
+        self.tried.append("fill rules, sample patterns and resolve")
+        best = None
+        for stage, name, text, choice in cands:
+            if not self.remaining.any():
+                return
+            fr = render(self.scene, variant=choice)
+            p = np.asarray(fr.color, dtype=np.float64)
+            same = np.abs(self.t - p).max(axis=-1) <= 0.5 * self.ctol
+            changed = np.abs(p - self.r).max(axis=-1) > self.ctol
+            if self.mask_t is not None:
+                vm = np.asarray(fr.aovs["mask"], dtype=np.float64)
+                same &= np.abs(vm - self.mask_t) <= 1e-6
+                changed |= np.abs(vm - self.mask_r) > 1e-6
+            ok = self.remaining & same
+            n_ok, n_change = int(np.count_nonzero(ok)), int(np.count_nonzero(changed | ok))
+            if n_ok >= max(3, 0.5 * int(np.count_nonzero(self.remaining))) and n_ok >= PRECISION * n_change:
+                if best is None or (n_ok, -n_change) > best[:2]:  # ties: the one changing least (the narrower)
+                    best = (n_ok, -n_change, stage, name, text, ok)
+        if best is not None:
+            _, _, stage, name, text, ok = best
+            self.claim(stage, name, ok, lambda n: (
+                f"{text} reproduces {n} of the {self.ndiff} differing pixels ({pct(n, self.npx)} of the image; "
+                "the oracle rendered with that rule)"))
 
     # ------------------------------------------------------------------ coverage / geometry
     def _ring(self) -> NDArray:
