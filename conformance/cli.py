@@ -1,7 +1,10 @@
 """The ``conformance`` command line (see the README).
 
-Exit status: 0 all pass (n/a allowed), 1 some pair failed or errored, 2 bad usage or bad
-input (an unknown renderer or scene, a scene file that does not load).
+Exit status: 0 all pass (n/a, expected-fail and flake allowed), 1 some pair failed,
+errored, crashed, timed out or passed unexpectedly (or ``compare`` / ``--baseline`` found
+a regression), 2 bad usage or bad input (an unknown renderer or scene, a renderer spec
+that does not resolve, a scene file that does not load, an output folder in use),
+130 interrupted (Ctrl-C; the finished pairs are kept for ``--resume``).
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from pathlib import Path
 
 from conformance.judging.conventions import ConventionsError, describe_json
 from conformance.renderers import RendererSpecError, resolve
-from conformance.scene import SceneError, select_scenes
+from conformance.scene import SceneError
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 STRICT = os.environ.get("CONFORMANCE_STRICT", "") not in ("", "0")
@@ -63,15 +66,17 @@ def _writable_dir(text: str, option: str, files: tuple[str, ...] = ()) -> Path:
 
 
 def _scenes(args) -> list:
-    """The selected scenes, loaded under a render's memory and time limits
-    (:mod:`conformance.runner.limits`): a scene that exhausts them is a usage error."""
+    """The selected scenes (names, globs, paths, ``!`` negative patterns, --tag and
+    --skip-tag: :func:`conformance.ci.select.choose`), loaded under a render's memory and
+    time limits (:mod:`conformance.runner.limits`): a scene that exhausts them is a usage error."""
+    from conformance.ci.select import choose
     from conformance.runner.limits import LimitExceeded, limited
 
     t = getattr(args, "timeout", None)
     t = t if isinstance(t, float) and 0 < t < float("inf") else 120.0
     try:
         with limited("loading the scenes", t):
-            return select_scenes(args.scene)
+            return choose(args.scene, getattr(args, "tag", None), getattr(args, "skip_tag", None))
     except SceneError as e:
         raise UsageError(str(e)) from None
     except LimitExceeded as e:
@@ -87,7 +92,20 @@ def _renderer_specs(text: str) -> list[str]:
             resolve(s)
         except RendererSpecError as e:
             raise UsageError(str(e)) from None
+    if len(set(specs)) != len(specs):
+        raise UsageError(f"--renderer: a renderer is named twice in {text!r}")
     return specs
+
+
+def _probe_specs(specs: list[str]) -> None:
+    """Start each candidate spec's worker once: a spec that does not resolve is exit 2."""
+    from conformance.runner import loop
+
+    try:
+        for w in loop._probe(specs).values():
+            w.stop()
+    except RendererSpecError as e:
+        raise UsageError(str(e)) from None
 
 
 def cmd_list(args) -> int:
@@ -123,44 +141,152 @@ def cmd_list(args) -> int:
 def _summary(results, out: Path) -> str:
     from collections import Counter
 
-    c = Counter(r.verdict for r in results)
-    lines = ["", "summary: " + ", ".join(f"{k} {c.get(k, 0)}" for k in ("pass", "fail", "error", "n/a", "unavailable"))]
-    bad = [r for r in results if r.verdict in ("fail", "error", "unavailable")]
+    from conformance.runner import VERDICTS, exit_failing
+
+    c = Counter(str(r.verdict) for r in results)
+    shown = ("pass", "fail", "error", "n/a", "unavailable")
+    lines = ["", "summary: " + ", ".join(f"{k} {c.get(k, 0)}" for k in VERDICTS if k in shown or c.get(k))]
+    bad = [r for r in results if exit_failing(r.verdict, True)]
     for r in bad[:20]:
-        lines.append(f"  {r.verdict:<11} {r.scene} x {r.renderer}: {r.message.splitlines()[0] if r.message else ''}")
+        lines.append(f"  {r.verdict:<15} {r.scene} x {r.renderer}: {r.message.splitlines()[0] if r.message else ''}")
     if len(bad) > 20:
         lines.append(f"  ... and {len(bad) - 20} more (see the report)")
+    expected = [r for r in results if r.verdict == "expected-fail"]
+    if expected:
+        lines.append(f"{len(expected)} failure(s) were expected:")
+        lines += [f"  expected-fail   {r.scene} x {r.renderer} ({r.judged}): {r.expectation}" for r in expected]
+    flakes = [r for r in results if r.verdict == "flake"]
+    if flakes:
+        lines.append(f"{len(flakes)} flake(s) (failed, then passed on a retry):")
+        lines += [f"  flake           {r.scene} x {r.renderer}: {r.message.splitlines()[0]}" for r in flakes]
     lines.append(f"report: {out / 'index.html'}")
     lines.append(f"results: {out / 'results.jsonl'}")
     return "\n".join(lines)
 
 
+def _check_run_args(args) -> None:
+    """--retries and --baseline (the CI options) in range."""
+    if not 0 <= args.retries <= 100:
+        raise UsageError(f"--retries must be in 0..100, got {args.retries}")
+    if args.baseline and not (Path(args.baseline) / "results.jsonl").is_file():
+        raise UsageError(f"--baseline {args.baseline}: no results.jsonl there (give a run's output folder)")
+
+
+def _expectations(args, specs: list[str]):
+    from conformance.ci.expectations import Expectations, ExpectationsError
+
+    try:
+        return Expectations.load(args.expectations, specs, builtin=not args.no_builtin_expectations)
+    except ExpectationsError as e:
+        raise UsageError(str(e)) from None
+
+
 def cmd_run(args) -> int:
     from conformance import report, runner
+    from conformance.ci import shards
 
     _check_run_options(args)
     specs = _renderer_specs(args.renderer)
     scenes = _scenes(args)
+    _check_run_args(args)
+    shard = ""
+    if args.shard:
+        try:
+            i, n = shards.parse_shard(args.shard)
+        except shards.ShardError as e:
+            raise UsageError(str(e)) from None
+        scenes, shard = shards.shard(scenes, i, n), f"{i}/{n}"
+        if not scenes:
+            print(f"shard {shard}: no scene falls in this shard", file=sys.stderr)
+    exp = _expectations(args, specs)
     out = _writable_dir(args.out, "--out", ("results.jsonl", "run.json", "index.html"))
     try:
         with runner.open_executor(args.executor) as executor:
             results, meta = runner.run(scenes, specs, out, jobs=args.jobs, timeout=args.timeout,
-                                       resume=args.resume, executor=executor)
-    except (runner.ExecutorError, ConventionsError) as e:
+                                       resume=args.resume, executor=executor, retries=args.retries,
+                                       expectations=exp, shard=shard)
+    except (runner.ExecutorError, runner.OutputLocked, runner.ResumeError, RendererSpecError,
+            ConventionsError) as e:
         raise UsageError(str(e)) from None
     report.build(out)
     print(_summary(results, out))
     # unsandboxed candidates and flagged pairs (docs/SECURITY.md), after the summary, loudly
     for note in report.security_notes(meta, [{"renderer": r.renderer, "flags": r.flags} for r in results]):
         print(f"WARNING: {note}")
-    bad = {"fail", "error"} | ({"unavailable"} if STRICT else set())
-    return EXIT_FAIL if any(r.verdict in bad for r in results) else EXIT_OK
+    return _after_run(args, results, out)
+
+
+def _after_run(args, results, out: Path) -> int:
+    from conformance.runner import exit_failing
+
+    status = EXIT_FAIL if any(exit_failing(r.verdict, STRICT) for r in results) else EXIT_OK
+    if args.write_expectations:
+        from conformance.ci import expectations
+
+        n = expectations.write(Path(args.write_expectations), results)
+        print(f"expectations: {n} failure(s) written to {args.write_expectations}")
+    if args.junit:
+        from conformance.ci import junit
+
+        print(f"junit: {junit.write(Path(args.junit), [r.to_dict() for r in results], out)}")
+    if args.baseline:
+        from conformance.ci import compare
+
+        cmp = compare.compare(Path(args.baseline), out, args.threshold)
+        page = compare.write_html(cmp, out / "compare.html")
+        print(compare.summary_line(cmp) + f" (page: {page})")
+        for c in cmp.of("regression"):
+            print(f"  regression {c.scene} x {c.renderer}: {c.old} -> {c.new}")
+        if cmp.regressed:
+            status = EXIT_FAIL
+    return status
+
+
+def cmd_compare(args) -> int:
+    from conformance.ci import compare
+
+    if not args.threshold >= 0:
+        raise UsageError(f"--threshold must be >= 0, got {args.threshold}")
+    try:
+        cmp = compare.compare(Path(args.old), Path(args.new), args.threshold)
+    except compare.CompareError as e:
+        raise UsageError(str(e)) from None
+    for w in cmp.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    print(cmp.text())
+    page = compare.write_html(cmp, Path(args.html) if args.html else Path(args.new) / "compare.html")
+    print(f"page: {page}")
+    return EXIT_FAIL if cmp.regressed else EXIT_OK
+
+
+def cmd_merge(args) -> int:
+    from conformance import report
+    from conformance.ci import shards
+
+    try:
+        records, warnings = shards.merge([Path(f) for f in args.folders], Path(args.out))
+    except (shards.ShardError, OSError) as e:
+        raise UsageError(str(e)) from None
+    except Exception as e:
+        from conformance.runner import OutputLocked
+
+        if isinstance(e, OutputLocked):
+            raise UsageError(str(e)) from None
+        raise
+    for w in warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    print(f"merged {len(records)} pairs from {len(args.folders)} folders into {args.out}")
+    print(f"report: {report.build(Path(args.out))}")
+    from conformance.runner import exit_failing
+
+    return EXIT_FAIL if any(exit_failing(d["verdict"], STRICT) for d in records) else EXIT_OK
 
 
 def cmd_sweep(args) -> int:
     from conformance import sweep
 
     specs = _renderer_specs(args.renderer)
+    _probe_specs(specs)
     ladders = [x.strip() for x in args.ladder.split(",") if x.strip()] if args.ladder else None
     out = _writable_dir(args.out, "--out", ("sweep.json", "tables.md"))
     try:
@@ -178,16 +304,15 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_golden(args) -> int:
-    from conformance import golden
+    from conformance.ci import goldens
 
-    scenes = _scenes(args)
     if args.action == "regenerate":
-        golden.regenerate(scenes)
-        return EXIT_OK
-    res = golden.verify(scenes)
-    for v in res:
-        print(f"{'ok  ' if v.ok else 'FAIL'} {v.scene}: {v.message}")
-    return EXIT_OK if all(v.ok for v in res) else EXIT_FAIL
+        if args.stale and args.scene:
+            raise UsageError("golden regenerate: give --stale or --scene, not both")
+        scenes = _scenes(args)
+        return goldens.regenerate(scenes, stale_only=args.stale, preview=Path(args.preview))
+    scenes = _scenes(args)
+    return goldens.verify(scenes)
 
 
 def cmd_report(args) -> int:
@@ -202,6 +327,23 @@ def cmd_report(args) -> int:
     return EXIT_OK
 
 
+def _ci_options(sp: argparse.ArgumentParser) -> None:
+    sp.add_argument("--tag", action="append", help="run only scenes with this tag (repeatable: any of them)")
+    sp.add_argument("--skip-tag", action="append", help="skip scenes with this tag (repeatable)")
+    sp.add_argument("--retries", type=int, default=0,
+                    help="render a pair that fails unexpectedly up to N more times; a pass is then 'flake'")
+    sp.add_argument("--expectations", action="append", metavar="FILE",
+                    help="an expectations TOML file of known failures (repeatable; see the README)")
+    sp.add_argument("--no-builtin-expectations", action="store_true",
+                    help="do not use the shipped expectations of the built-in renderers")
+    sp.add_argument("--write-expectations", metavar="FILE", help="write this run's failures as expectations")
+    sp.add_argument("--junit", metavar="FILE", help="write a JUnit XML file (one test case per pair)")
+    sp.add_argument("--shard", metavar="I/N", help="run the I-th of N cost-balanced parts of the scenes")
+    sp.add_argument("--baseline", metavar="OUT", help="compare with that earlier run's folder (exit 1 on a "
+                                                      "regression)")
+    sp.add_argument("--threshold", type=float, default=0.1, help="relative metric change --baseline reports")
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="conformance", description="gfx-oracle conformance suite")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -212,7 +354,8 @@ def parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("run", help="render scenes with renderers and write a report")
     sp.add_argument("--renderer", default="oracle",
                     help="comma-separated: oracle, pyrender, mitsuba, pygfx, package.module:Class")
-    sp.add_argument("--scene", action="append", help="name, glob or path to a .toml (repeatable)")
+    sp.add_argument("--scene", action="append",
+                    help="name, glob or path to a .toml (repeatable); '!GLOB' removes scenes")
     sp.add_argument("--out", default="reports/latest")
     sp.add_argument("--jobs", type=int, default=1, help="renderers run in parallel")
     sp.add_argument("--timeout", type=float, default=120.0, help="seconds per render")
@@ -221,6 +364,7 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument("--executor", default="local",
                     help="local (worker processes on this machine, --jobs at a time) or dask://HOST:PORT "
                          "(one task per pair on a dask.distributed cluster)")
+    _ci_options(sp)
     sp.set_defaults(func=cmd_run)
     from conformance.sweep import REGISTRY as sweep_registry
 
@@ -237,8 +381,24 @@ def parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_sweep)
     sp = sub.add_parser("golden", help="regenerate or verify golden images")
     sp.add_argument("action", choices=("regenerate", "verify"))
-    sp.add_argument("--scene", action="append")
+    sp.add_argument("--scene", action="append", help="name, glob, !negative or .toml path (repeatable)")
+    sp.add_argument("--stale", action="store_true",
+                    help="regenerate only the goldens whose scene changed or that are missing")
+    sp.add_argument("--preview", default="reports/golden-preview.html",
+                    help="where regenerate writes the old-against-new page (default: %(default)s)")
     sp.set_defaults(func=cmd_golden)
+    sp = sub.add_parser("compare", help="run against run: regressions, fixes, metric changes (exit 1 on a "
+                                        "regression)")
+    sp.add_argument("old", help="the baseline run's output folder")
+    sp.add_argument("new", help="the new run's output folder")
+    sp.add_argument("--threshold", type=float, default=0.1,
+                    help="relative metric change reported (default 0.1: 10%%)")
+    sp.add_argument("--html", help="where the side-by-side page goes (default NEW/compare.html)")
+    sp.set_defaults(func=cmd_compare)
+    sp = sub.add_parser("merge", help="combine shard output folders into one results file and report")
+    sp.add_argument("folders", nargs="+", help="the shards' output folders")
+    sp.add_argument("--out", required=True, help="the merged output folder")
+    sp.set_defaults(func=cmd_merge)
     sp = sub.add_parser("report", help="rebuild the HTML report from OUT/results.jsonl")
     sp.add_argument("out")
     sp.set_defaults(func=cmd_report)
@@ -257,7 +417,7 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as e:
         print(f"conformance: error: {e}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # the finished pairs are in OUT/results.jsonl; --resume continues
         print("conformance: interrupted", file=sys.stderr)
         return 130
     except SceneError as e:  # a scene loaded outside _scenes (sweep, golden)

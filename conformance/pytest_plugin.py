@@ -1,13 +1,17 @@
 """pytest plugin: the conformance suite as test items in any project's pytest run.
 
     pytest --gfx-renderer=SPEC [--gfx-renderer=SPEC2 ...] [--gfx-scene=NAME|GLOB|FILE.toml ...]
-           [--gfx-out=DIR] [--gfx-timeout=SECONDS]
+           [--gfx-out=DIR] [--gfx-timeout=SECONDS] [--gfx-expectations=FILE] [--gfx-retries=N]
 
 Each selected scene becomes one item per renderer, ``gfx-oracle::test_<scene>[<SPEC>]``,
 run through the same isolation and judging as ``conformance run``
-(:class:`conformance.runner.Worker` and :func:`conformance.runner.run_pair`): ``pass``
-passes, ``fail`` and ``error`` fail with the verdict's message, ``n/a`` is skipped, and
-``unavailable`` is skipped with the reason (it fails under ``CONFORMANCE_STRICT=1``). At
+(:class:`conformance.runner.Worker` and :func:`conformance.runner.run_pair`), with the
+verdicts of :class:`conformance.runner.record.Verdict`: ``pass`` and ``flake`` pass;
+``fail``, ``error``, ``crash``, ``timeout`` and ``unexpected-pass`` fail with the
+verdict's message; ``expected-fail`` (listed in the built-in expectations or a
+``--gfx-expectations`` file) is xfail with the reason; ``n/a`` is skipped; ``unavailable``
+is skipped with the reason (it fails under ``CONFORMANCE_STRICT=1``). A renderer spec
+that does not resolve (import error, no such class) fails every item of it. At
 the end of the session ``DIR/results.jsonl``, ``DIR/run.json`` and the HTML report
 ``DIR/index.html`` are written, as ``conformance run --out DIR`` does. DIR defaults to
 ``reports/pytest`` under the directory pytest was started in.
@@ -57,6 +61,10 @@ def pytest_addoption(parser: pytest.Parser) -> None:
                 help="where results.jsonl and the report go (default: reports/pytest)")
     g.addoption("--gfx-timeout", type=float, default=None, metavar="SECONDS",
                 help="per-render timeout (default: the runner's, 120 s)")
+    g.addoption("--gfx-expectations", action="append", default=[], metavar="FILE",
+                help="expectations TOML of known failures (repeatable); listed failures are xfail")
+    g.addoption("--gfx-retries", type=int, default=0, metavar="N",
+                help="render a pair that fails unexpectedly up to N more times (a pass is a flake)")
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -122,6 +130,15 @@ class GfxSession:
             self.scenes = select_scenes(config.getoption("gfx_scene") or None)
         except SceneError as e:
             raise pytest.UsageError(f"--gfx-scene: {e}") from None
+        from conformance.ci.expectations import Expectations, ExpectationsError
+
+        try:
+            self.expectations = Expectations.load(config.getoption("gfx_expectations"), self.specs)
+        except ExpectationsError as e:
+            raise pytest.UsageError(f"--gfx-expectations: {e}") from None
+        self.retries = config.getoption("gfx_retries") or 0
+        if not 0 <= self.retries <= 100:
+            raise pytest.UsageError(f"--gfx-retries must be in 0..100, got {self.retries}")
         self.timeout = config.getoption("gfx_timeout") or runner.DEFAULT_TIMEOUT_S
         if not self.timeout > 0:
             raise pytest.UsageError(f"--gfx-timeout must be > 0 seconds, got {self.timeout}")
@@ -153,15 +170,14 @@ class GfxSession:
 
     # ------------------------------------------------------------------ running
     def _worker(self, spec: str):
-        from conformance import runner
+        from conformance.runner import loop
 
         w = self.workers.get(spec)
         if w is None:
-            w = self.workers[spec] = runner.Worker(spec, hide=(self.out,))
-            w.start()
+            w = self.workers[spec] = loop.start_worker(spec, self.out)
             if w.conventions_error:  # a bad declaration is a usage error, as for conformance run
                 pytest.exit(f"gfx-oracle: {w.conventions_error}", returncode=2)
-            self.infos[spec] = runner.worker_info(w)
+            self.infos[spec] = loop.worker_info(w)
             (self.partial / f"{self.worker_id}.renderers.json").write_text(json.dumps(self.infos, indent=1))
         return w
 
@@ -175,19 +191,25 @@ class GfxSession:
     def run_item(self, item: GfxItem) -> None:
         from conformance import runner
 
-        r = runner.run_pair(self._worker(item.spec), item.spec, item.sf, self.out, self.timeout,
-                            ref=self._reference(item.sf))
+        w = self._worker(item.spec)
+        why = runner.loop.spec_error(item.spec, w)
+        if why:  # a spec that does not resolve fails its items (never skipped as unavailable)
+            raise GfxFailure(f"renderer spec {item.spec!r} does not resolve: {why}")
+        r = runner.run_pair(w, item.spec, item.sf, self.out, self.timeout, ref=self._reference(item.sf),
+                            retries=self.retries, expectations=self.expectations)
         with (self.partial / f"{self.worker_id}.results.jsonl").open("a") as f:
             f.write(r.to_json() + "\n")
         item.user_properties.append(("verdict", r.verdict))
         # plain floats: xdist sends user_properties to the controller (execnet: no NumPy types)
         item.user_properties.extend((f"metric.{k}", float(v)) for k, v in r.metrics.items()
                                     if isinstance(v, (int, float)))
-        if r.verdict == "pass":
+        if r.verdict in ("pass", "flake"):
             return
         head = f"{r.verdict}: {r.scene} x {r.renderer}"
         if r.verdict == "n/a":
             pytest.skip(f"{head}: {r.message}")
+        if r.verdict == "expected-fail":
+            pytest.xfail(f"{head} ({r.judged}): {r.expectation}")
         if r.verdict == "unavailable" and os.environ.get(STRICT_ENV, "") in ("", "0"):
             pytest.skip(f"{head}: {r.message}")
         metrics = ", ".join(f"{k} = {v:.6g}" for k, v in r.metrics.items() if isinstance(v, (int, float)))
@@ -214,16 +236,19 @@ class GfxSession:
         order = {(sf.name, spec): i for i, (sf, spec) in
                  enumerate((sf, spec) for sf in self.scenes for spec in self.specs)}
         results.sort(key=lambda r: order.get((r["scene"], r["renderer"]), len(order)))
-        with (self.out / "results.jsonl").open("w") as f:
-            for r in results:
-                f.write(json.dumps(r, sort_keys=True) + "\n")
+        from conformance.runner import record
+
+        run_id = record.new_run_id()
+        record.ResultsFile(self.out / "results.jsonl", record.make_key(run_id)).rewrite(results)
         shutil.rmtree(self.partial, ignore_errors=True)
         self.results = results
         if not results:
             return
         refs = {r["scene"]: r.get("reference", "") for r in results}
         ran = [sf for sf in self.scenes if sf.name in refs]
-        meta = runner.run_metadata(ran, refs, infos, time.monotonic() - self.t_start)
+        meta = {**runner.run_metadata(ran, refs, infos, time.monotonic() - self.t_start), "run_id": run_id,
+                "complete": True,
+                "config": runner.run_config(ran, self.specs, self.timeout, self.retries)}
         (self.out / "run.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
         try:
             where = str(report.build(self.out))

@@ -3,12 +3,15 @@
 A spec is a built-in name (``oracle``, ``pyrender``, ``mitsuba``, ``pygfx``), the name of an
 installed entry point in the group ``gfx_oracle.renderers``, ``package.module:Class``, or
 ``cmd:<command line>`` for a program speaking the command protocol
-(:mod:`conformance.renderers.command`).
+(:mod:`conformance.renderers.command`). A ``package.module:Class`` spec finds modules in
+the current directory too, as ``python -m`` would.
 """
 
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 from importlib.metadata import entry_points
 
 from conformance.renderers.base import Renderer, RendererUnavailable
@@ -71,6 +74,8 @@ def load_renderer(spec: str) -> Renderer:
 
         return CommandRenderer(spec[len(CMD_PREFIX):])
     mod_name, _, cls_name = target.partition(":")
+    if spec == target and os.getcwd() not in sys.path:
+        sys.path.insert(0, os.getcwd())  # module:Class finds modules in the current directory, as python -m does
     try:
         mod = importlib.import_module(mod_name)
     except ImportError as e:

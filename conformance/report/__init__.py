@@ -29,12 +29,13 @@ from typing import Any
 from jinja2 import Environment, FileSystemLoader
 
 from conformance.judging.conventions import describe_json
+from conformance.runner import record as _record
 
 TEMPLATES = Path(__file__).parent / "templates"
-#: Display order of verdicts (counts, legends).
-VERDICTS = ("pass", "fail", "error", "unavailable", "n/a")
-#: What "show only failures" keeps.
-FAILING = ("fail", "error")
+#: Display order of verdicts (counts, legends): the runner's one vocabulary.
+VERDICTS = _record.VERDICTS
+#: What "show only failures" keeps: the verdicts that make a run exit 1.
+FAILING = tuple(sorted(_record.EXIT_FAILING))
 #: Scenes whose name starts with one of these (or whose topic mentions aliasing) get the
 #: aliasing residual and spectra.
 ALIASING_PREFIXES = ("jaggies_", "siemens_star", "zone_plate", "slivers_", "texture_minification")
@@ -193,8 +194,8 @@ def _first_line(msg: Any, n: int = 140) -> str:
 
 
 def _vclass(verdict: Any) -> str:
-    return {"pass": "pass", "fail": "fail", "error": "error", "unavailable": "unavailable",
-            "n/a": "na"}.get(verdict, "unknown")
+    """The CSS class of a verdict (``v-<class>``)."""
+    return {"n/a": "na"}.get(verdict, verdict) if verdict in VERDICTS else "unknown"
 
 
 def is_aliasing_scene(name: str, topic: str) -> bool:
@@ -203,26 +204,15 @@ def is_aliasing_scene(name: str, topic: str) -> bool:
 
 # --------------------------------------------------------------------------- input
 def load_results(out: Path, warnings: list[str] | None = None) -> list[dict]:
-    """The records of ``out/results.jsonl``; unreadable lines are skipped (and noted)."""
+    """The judge's records of ``out/results.jsonl`` (:func:`conformance.runner.record.read_results`:
+    verified with the run's key where this machine has it; unreadable, unsigned or
+    ill-typed lines are skipped and noted, one record per pair)."""
     p = Path(out) / "results.jsonl"
     warnings = warnings if warnings is not None else []
     if not p.exists():
         warnings.append("results.jsonl is missing: no pairs to show")
         return []
-    res = []
-    for i, line in enumerate(p.read_text(errors="replace").splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
-            r = json.loads(line)
-        except json.JSONDecodeError as e:
-            warnings.append(f"results.jsonl line {i} is not valid JSON ({e.msg}): skipped")
-            continue
-        if not isinstance(r, dict) or not isinstance(r.get("scene"), str) or not isinstance(r.get("renderer"), str):
-            warnings.append(f"results.jsonl line {i} has no scene and renderer: skipped")
-            continue
-        res.append(r)
-    return res
+    return _record.read_results(p, _record.run_key(Path(out)), warnings)
 
 
 def _load_meta(out: Path, warnings: list[str]) -> dict:

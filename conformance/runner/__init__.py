@@ -11,10 +11,24 @@ Judging a frame is :mod:`conformance.judging.judge`.
 
 from conformance.judging.judge import check_frame, judge, reference
 from conformance.runner.executors import DAEMON_HINT, ExecutorError, open_executor, release_workers, remote_pair
-from conformance.runner.loop import git_commit, run, run_metadata, run_pair, safe_name, save_frame, worker_info
-from conformance.runner.record import VERDICTS, Result, load_results
+from conformance.runner.loop import (
+    OutputLocked,
+    ResumeError,
+    git_commit,
+    locked,
+    run,
+    run_config,
+    run_metadata,
+    run_pair,
+    safe_name,
+    save_frame,
+    scene_hash,
+    worker_info,
+)
+from conformance.runner.record import VERDICTS, Result, Verdict, exit_failing, load_results
 from conformance.runner.worker import DEFAULT_TIMEOUT_S, STARTUP_TIMEOUT_S, Worker
 
-__all__ = ["DAEMON_HINT", "DEFAULT_TIMEOUT_S", "STARTUP_TIMEOUT_S", "VERDICTS", "ExecutorError", "Result", "Worker",
-           "check_frame", "git_commit", "judge", "load_results", "open_executor", "reference", "release_workers",
-           "remote_pair", "run", "run_metadata", "run_pair", "safe_name", "save_frame", "worker_info"]
+__all__ = ["DAEMON_HINT", "DEFAULT_TIMEOUT_S", "STARTUP_TIMEOUT_S", "VERDICTS", "ExecutorError", "OutputLocked",
+           "Result", "ResumeError", "Verdict", "Worker", "check_frame", "exit_failing", "git_commit", "judge",
+           "load_results", "locked", "open_executor", "reference", "release_workers", "remote_pair", "run",
+           "run_config", "run_metadata", "run_pair", "safe_name", "save_frame", "scene_hash", "worker_info"]

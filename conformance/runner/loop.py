@@ -1,10 +1,27 @@
-"""The run loop: every (scene, renderer) pair -> a verdict, streamed to results.jsonl."""
+"""The run loop: every (scene, renderer) pair -> a verdict, streamed to results.jsonl.
+
+One writer: only this process (the judge) writes ``results.jsonl`` and ``run.json``
+(:class:`~conformance.runner.record.ResultsFile`, every line signed); renderers run in
+worker processes that never see the output folder's files through the loop. The output
+folder is locked for the run (``OUT/.lock``, an exclusive ``flock``): a second run on it
+stops at once with :class:`OutputLocked`.
+
+``--resume`` keeps a finished pair when its scene file's content (checks included), its
+renderer spec and the renderer's reported configuration are what they were; it refuses a
+folder whose run configuration (:func:`run_config`) differs. Ctrl-C stops the run: the
+pairs in flight are dropped (never recorded), every finished pair stays, and
+:class:`KeyboardInterrupt` reaches the caller (the CLI exits 130).
+"""
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import hashlib
 import json
 import os
 import platform
+import signal
 import subprocess
 import threading
 import time
@@ -14,12 +31,21 @@ from pathlib import Path
 from conformance import golden
 from conformance.judging.conventions import ConventionsError
 from conformance.judging.judge import attribute, check_frame, judge, reference, reference_for
+from conformance.runner import record
 from conformance.runner.progress import Progress
-from conformance.runner.record import Result, load_results
+from conformance.runner.record import FAILURES, Result, ResultsFile
 from conformance.runner.worker import DEFAULT_TIMEOUT_S, Worker
 from conformance.scene import SceneFile
 from oracle import __version__
 from oracle.scene import Frame
+
+
+class OutputLocked(RuntimeError):
+    """Another run holds the output folder's lock (a usage error: exit status 2)."""
+
+
+class ResumeError(ValueError):
+    """``--resume`` into a folder it cannot continue (a usage error: exit status 2)."""
 
 
 def git_commit() -> str:
@@ -31,13 +57,16 @@ def git_commit() -> str:
 
 
 def safe_name(name: str) -> str:
-    """A file-name-safe form of a scene or renderer name (no separators, no ``..``)."""
-    s = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
-    if len(s) > 80 or ".." in s or not s:  # long or odd names: shorten, and keep them distinct
-        import hashlib
+    """A file-name-safe form of a scene or renderer name (no separators, no ``..``).
 
-        s = f"{s.replace('..', '__')[:60]}-{hashlib.sha256(name.encode()).hexdigest()[:12]}"
-    return s
+    A name that is already safe is kept as is; any other gets a short hash of the full
+    name appended, so two names never share a folder (``x y`` and ``x_y`` differ).
+    """
+    s = "".join(ch if (ch.isascii() and ch.isalnum()) or ch in "-_." else "_" for ch in name)
+    if s == name and s and len(s) <= 80 and ".." not in s and not s.startswith("."):
+        return s
+    s = s.replace("..", "__").lstrip(".")[:60] or "_"
+    return f"{s}-{hashlib.sha256(name.encode()).hexdigest()[:10]}"
 
 
 def save_frame(out: Path, scene: str, renderer: str, frame: Frame | None) -> None:
@@ -48,90 +77,322 @@ def save_frame(out: Path, scene: str, renderer: str, frame: Frame | None) -> Non
     (d / f"{safe_name(renderer)}.npz").write_bytes(golden.frame_bytes(frame))
 
 
+def scene_hash(sf: SceneFile) -> str:
+    """Hash of everything a verdict depends on in a scene file: the validated content,
+    checks included, and the rendering hash (which covers asset files' bytes)."""
+    h = hashlib.sha256(json.dumps(sf.raw, sort_keys=True, default=str).encode())
+    h.update(sf.sha256.encode())
+    return h.hexdigest()[:16]
+
+
+def config_hash(wi: dict) -> str:
+    """Hash of a renderer's reported configuration: of a :func:`worker_info` record, its
+    ``info()`` (GL renderer, variant, versions...) and its declared conventions."""
+    keep = {"info": wi.get("info") or {}, "conventions": wi.get("conventions")}
+    return hashlib.sha256(json.dumps(keep, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def run_config(scenes: list[SceneFile], renderers: list[str], timeout: float, retries: int,
+               shard: str = "") -> dict:
+    """What identifies a run for ``--resume`` and ``conformance merge``: suite version,
+    renderer specs, scene names, timeout, retries and shard."""
+    return {"suite_version": __version__, "renderers": list(renderers), "scenes": [s.name for s in scenes],
+            "timeout": timeout, "retries": retries, "shard": shard}
+
+
+@contextlib.contextmanager
+def locked(out: Path):
+    """Hold ``out/.lock`` (exclusive, non-blocking) for the block; :class:`OutputLocked` if taken."""
+    import fcntl
+
+    out.mkdir(parents=True, exist_ok=True)
+    fd = os.open(out / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            other = os.pread(fd, 64, 0).decode(errors="replace").strip() or "?"
+            raise OutputLocked(f"--out {out}: another run (pid {other}) is using this folder; wait for it to "
+                               "finish or choose another --out") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def _sigint_blocked():
+    """SIGINT blocked in this thread for the block: processes started here inherit the
+    mask, so Ctrl-C reaches the judge only, which stops the workers itself."""
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def start_worker(spec: str, out: Path | None = None) -> Worker:
+    """A started Worker for ``spec`` (its sandbox hiding the output folder ``out``) whose
+    process ignores Ctrl-C (the judge handles it)."""
+    w = Worker(spec, hide=(out,) if out is not None else ())
+    with _sigint_blocked():
+        w.start()
+    return w
+
+
+def spec_error(spec: str, w: Worker) -> str:
+    """The load error of a spec that does not resolve (import error, no such class), else ''."""
+    from conformance.renderers import BUILTIN
+
+    if spec in BUILTIN or w.available:
+        return ""
+    return w.reason if w.reason.startswith("RendererSpecError") else ""
+
+
+def worker_info(w: Worker) -> dict:
+    """What run.json and the report record of a started renderer, its declaration included."""
+    return {"name": w.name, "available": w.available, "reason": w.reason, "info": w.info,
+            "capabilities": w.capabilities, "conventions": w.conventions.to_json()}
+
+
+@dataclasses.dataclass
+class _State:
+    """What a run's threads share: the writer, the results so far, the stop flag."""
+
+    file: ResultsFile
+    progress: Progress
+    #: Finished pairs kept from the resumed run, and pairs judged in this run (writing order).
+    kept: list[Result] = dataclasses.field(default_factory=list)
+    emitted: list[Result] = dataclasses.field(default_factory=list)
+    stop: threading.Event = dataclasses.field(default_factory=threading.Event)
+    lock: threading.Lock = dataclasses.field(default_factory=threading.Lock)
+    workers: list[Worker] = dataclasses.field(default_factory=list)
+
+    def emit(self, r: Result) -> None:
+        with self.lock:
+            if self.stop.is_set():  # interrupted: a pair in flight is never recorded
+                return
+            self.emitted.append(r)
+            self.file.append(r)
+        self.progress.step(r)
+
+
+def _load_done(out: Path, cfg: dict, scenes: list[SceneFile]) -> tuple[str, bytes, list[dict]]:
+    """For ``--resume``: (run id, key, kept records) of the run in ``out``."""
+    try:
+        meta = json.loads((out / "run.json").read_text())
+    except FileNotFoundError:
+        raise ResumeError(f"--resume: {out} has no run.json (no run to resume there); run without --resume") from None
+    except (OSError, ValueError, RecursionError) as e:
+        raise ResumeError(f"--resume: {out}/run.json is unreadable ({e}); run without --resume") from None
+    if not isinstance(meta, dict) or not isinstance(meta.get("run_id"), str):
+        raise ResumeError(f"--resume: {out}/run.json has no run_id (made by an older version?); "
+                          "run without --resume or choose another --out")
+    old = meta.get("config")
+    if old != cfg:
+        diff = [k for k in cfg if not isinstance(old, dict) or old.get(k) != cfg[k]]
+        raise ResumeError(f"--resume: {out} holds a run with another configuration ({', '.join(diff) or 'unknown'} "
+                          "differ); run the same command as before, or choose another --out")
+    key = record.read_key(meta["run_id"])
+    if key is None:
+        raise ResumeError(f"--resume: the key of the run in {out} is not on this machine "
+                          f"({record.key_path(meta['run_id'])}); its results cannot be verified: "
+                          "run without --resume")
+    warnings: list[str] = []
+    recs = record.read_results(out / "results.jsonl", key, warnings)
+    for w in warnings:
+        print(f"conformance: warning: {w}", file=__import__("sys").stderr)
+    hashes = {s.name: scene_hash(s) for s in scenes}
+    kept = [d for d in recs if hashes.get(d["scene"]) == d.get("scene_hash") and d["renderer"] in cfg["renderers"]]
+    return meta["run_id"], key, kept
+
+
 def run(scenes: list[SceneFile], renderers: list[str], out: Path, jobs: int = 1,
         timeout: float = DEFAULT_TIMEOUT_S, progress_stream=None, resume: bool = False,
-        executor: Executor | None = None) -> tuple[list[Result], dict]:
-    """Run every pair, write ``out/results.jsonl`` (streamed) and ``out/run.json``.
+        executor: Executor | None = None, retries: int = 0, expectations=None,
+        shard: str = "") -> tuple[list[Result], dict]:
+    """Run every pair, write ``out/results.jsonl`` (streamed, signed) and ``out/run.json``.
 
-    With ``resume``, pairs already in ``out/results.jsonl`` are kept and not redone (a
-    torn last line is dropped and redone); the file is rewritten without torn lines first.
+    ``retries``: a pair that fails, errors, crashes or times out without an expectation
+    saying so is rendered up to this many more times; if one passes, its verdict is
+    ``flake``. ``expectations``: a :class:`conformance.ci.expectations.Expectations`
+    applied to every judged pair. ``resume``: see the module docstring.
 
     ``executor``: None (the default) runs each renderer in its own local worker process,
     ``jobs`` renderers at a time. A ``concurrent.futures``-style executor (``submit`` ->
     future; e.g. ``distributed.Client(...).get_executor()``, see :func:`open_executor`)
     instead gets one task per (scene, renderer) pair, :func:`remote_pair`, which renders
-    in a worker process of the executor's machine (kept per renderer between pairs) with
-    the same timeout and crash isolation, judges there, and sends back the result and
-    the frame.
+    in a worker process of the executor's machine with the same timeout and crash
+    isolation, judges there, and sends back the result and the frame (there, ``--resume``
+    keys pairs by scene content and spec).
     """
-    out.mkdir(parents=True, exist_ok=True)
+    with locked(out):
+        return _run_locked(scenes, renderers, out, jobs, timeout, progress_stream, resume, executor, retries,
+                           expectations, shard)
+
+
+def _run_locked(scenes, renderers, out, jobs, timeout, progress_stream, resume, executor, retries, expectations,
+                shard) -> tuple[list[Result], dict]:
+    from conformance.ci.expectations import Expectations
+
+    expectations = expectations or Expectations()
     t_start = time.monotonic()
     # command-protocol candidates enforce their own limit too (their worker may be killed first)
     os.environ.setdefault("GFX_ORACLE_CMD_TIMEOUT", f"{timeout + 5:g}")
-    results_path = out / "results.jsonl"
-    done: dict[tuple[str, str], Result] = {}
+    cfg = run_config(scenes, renderers, timeout, retries, shard)
     if resume:
-        fields = set(Result.__dataclass_fields__)
-        for d in load_results(results_path):
-            if {"scene", "renderer", "verdict"} <= set(d):
-                done[(d["scene"], d["renderer"])] = Result(**{k: v for k, v in d.items() if k in fields})
-    todo = [(sf, r) for r in renderers for sf in scenes if (sf.name, r) not in done]
+        run_id, key, done_recs = _load_done(out, cfg, scenes)
+    else:
+        run_id, done_recs = record.new_run_id(), []
+        key = record.make_key(run_id)
+    started = _probe(renderers, out)
     refs: dict[str, tuple[Frame, str]] = {}
     for sf in scenes:
         refs[sf.name] = reference(sf, timeout)
         save_frame(out, sf.name, "golden", refs[sf.name][0])
-    tmp = results_path.with_suffix(".jsonl.tmp")
-    tmp.write_text("".join(r.to_json() + "\n" for r in done.values()))
-    os.replace(tmp, results_path)
-    lock = threading.Lock()
-    progress = Progress(len(todo), progress_stream)
+    meta_base = {"run_id": run_id, "config": cfg}
+    _write_meta(out, {**meta_base, "complete": False})
+    results_file = ResultsFile(out / "results.jsonl", key)
+    results_file.rewrite(done_recs)
+    done = {(d["scene"], d["renderer"]): d for d in done_recs}
+    todo = [(sf, r) for r in renderers for sf in scenes
+            if (sf.name, r) not in done or executor is None]  # locally, kept pairs are checked per renderer
+    st = _State(results_file, Progress(sum(1 for sf, r in todo if (sf.name, r) not in done), progress_stream))
     infos: dict[str, dict] = {}
-    results: list[Result] = list(done.values())
+    pair_args = (refs, out, timeout, retries, expectations, st.stop)
+    try:
+        if executor is None:
+            _run_local(st, started, renderers, todo, done, infos, jobs, pair_args)
+        else:
+            from conformance.runner.executors import run_on_executor
 
-    def emit(r: Result) -> None:
-        with lock:
-            results.append(r)
-            with results_path.open("a") as f:
-                f.write(r.to_json() + "\n")
-                f.flush()
-                os.fsync(f.fileno())
-        progress.step(r)
+            todo = [(sf, r) for sf, r in todo if (sf.name, r) not in done]
+            st.kept += [expectations.apply(Result.from_dict(d), {}) for d in done.values()]
+            hashes = {s.name: scene_hash(s) for s in scenes}
 
-    stop = threading.Event()  # a renderer's declaration is invalid: the run stops (exit 2)
+            def emit_remote(r: Result) -> None:
+                wi = infos.get(r.renderer) or {}
+                st.emit(expectations.apply(dataclasses.replace(r, scene_hash=hashes[r.scene],
+                                                               config_hash=config_hash(wi)), wi.get("info") or {}))
 
+            run_on_executor(executor, todo, refs, out, timeout, emit_remote, infos)
+    except BaseException:
+        st.stop.set()
+        _kill_all(list(st.workers) + list(started.values()))
+        raise
+    # the judge's final record: exactly its own results, in writing order, re-signed
+    results_file.rewrite([r.to_dict() for r in st.kept + st.emitted])
+    order = {(s.name, r): i for i, (s, r) in enumerate((s, r) for s in scenes for r in renderers)}
+    results = sorted(st.kept + st.emitted, key=lambda r: order.get((r.scene, r.renderer), 0))
+    meta = run_metadata(scenes, {k: v[1] for k, v in refs.items()}, infos, time.monotonic() - t_start)
+    _write_meta(out, {**meta, **meta_base, "complete": True})
+    return results, {**meta, **meta_base}
+
+
+def _kill_all(workers: list[Worker]) -> None:
+    """Kill the workers' processes (from another thread than their owners: only signal
+    them; each owner's thread then finds its worker dead and cleans up)."""
+    for w in workers:
+        proc = w.proc
+        if proc is None:
+            continue
+        with contextlib.suppress(Exception):
+            os.killpg(proc.pid, signal.SIGKILL)  # its process group (or PID namespace's root)
+        with contextlib.suppress(Exception):
+            proc.kill()
+
+
+def _write_meta(out: Path, meta: dict) -> None:
+    tmp = out / "run.json.tmp"
+    tmp.write_text(json.dumps(meta, indent=2, sort_keys=True, default=str) + "\n")
+    os.replace(tmp, out / "run.json")
+
+
+def _probe(renderers: list[str], out: Path | None = None) -> dict[str, Worker]:
+    """Start the workers of candidate specs up front, so that one that does not resolve
+    stops the run before any pair (RendererSpecError, exit status 2)."""
+    from conformance.renderers import BUILTIN, RendererSpecError
+
+    started: dict[str, Worker] = {}
+    for spec in renderers:
+        if spec in BUILTIN:
+            continue
+        w = start_worker(spec, out)
+        started[spec] = w
+        why = spec_error(spec, w)
+        if why:
+            for x in started.values():
+                x.stop()
+            raise RendererSpecError(why.removeprefix("RendererSpecError: "))
+    return started
+
+
+def _run_local(st: _State, started: dict, renderers, todo, done, infos, jobs, pair_args) -> None:
     def one_renderer(spec: str) -> None:
-        if stop.is_set():
-            return
-        w = Worker(spec, hide=(out,))
-        w.start()
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})  # workers started here ignore Ctrl-C
+        w = started.pop(spec, None) or start_worker(spec, pair_args[1])  # pair_args[1]: the output folder
+        st.workers.append(w)
         infos[spec] = worker_info(w)
+        cfg = config_hash(infos[spec])
         try:
-            if w.conventions_error:
-                stop.set()
+            if w.conventions_error:  # a renderer's declaration is invalid: the run stops (exit 2)
+                st.stop.set()
                 raise ConventionsError(w.conventions_error)
             for sf, r in todo:
-                if r == spec and not stop.is_set():
-                    emit(render_and_judge(w, spec, sf, refs[sf.name], out, timeout))
+                if r != spec or st.stop.is_set():
+                    continue
+                old = done.get((sf.name, spec))
+                if old is not None and old.get("config_hash") == cfg:
+                    with st.lock:
+                        st.kept.append(pair_args[4].apply(Result.from_dict(old), w.info))
+                    continue
+                st.emit(pair(w, spec, sf, *pair_args))
         finally:
             w.stop()
 
-    if executor is None:
-        with ThreadPoolExecutor(max_workers=max(1, jobs)) as ex:
-            for f in [ex.submit(one_renderer, s) for s in renderers]:
+    with ThreadPoolExecutor(max_workers=max(1, jobs)) as ex:
+        futs = [ex.submit(one_renderer, s) for s in renderers]
+        try:
+            for f in futs:
                 f.result()
-    else:
-        from conformance.runner.executors import run_on_executor
+        except BaseException:
+            st.stop.set()
+            _kill_all(list(st.workers) + list(started.values()))
+            raise
 
-        run_on_executor(executor, todo, refs, out, timeout, emit, infos)
-    order = {(s.name, r): i for i, (s, r) in enumerate((s, r) for s in scenes for r in renderers)}
-    results.sort(key=lambda r: order.get((r.scene, r.renderer), 0))
-    meta = run_metadata(scenes, {k: v[1] for k, v in refs.items()}, infos, time.monotonic() - t_start)
-    (out / "run.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
-    return results, meta
+
+def pair(w: Worker, spec: str, sf: SceneFile, refs: dict, out: Path, timeout: float, retries: int,
+         expectations, stop: threading.Event | None = None) -> Result:
+    """One pair with retries and expectations: the Result the judge records (no retry
+    once ``stop`` is set)."""
+    ref = refs[sf.name]
+    res = render_and_judge(w, spec, sf, ref, out, timeout)
+    tries, first = 1, res
+    if not expectations.expects_failure(sf.name, spec, w.info):
+        while res.verdict in FAILURES and tries <= retries and not (stop and stop.is_set()):
+            tries += 1
+            res = render_and_judge(w, spec, sf, ref, out, timeout)
+        if res.verdict == "pass" and tries > 1:
+            why = first.message.splitlines()[0] if first.message else ""
+            res = dataclasses.replace(res, verdict="flake", judged="pass",
+                                      message=f"{first.verdict} on attempt 1 ({why}); passed on attempt {tries}")
+    res = dataclasses.replace(res, attempts=tries, scene_hash=scene_hash(sf), config_hash=config_hash(worker_info(w)))
+    return expectations.apply(res, w.info)
+
+
+def _error_verdict(message: str) -> str:
+    """``timeout`` or ``crash`` for the worker's messages about a killed or dead process."""
+    m = message.lstrip()
+    if m.startswith("timed out after"):
+        return "timeout"
+    if m.startswith(("renderer process crashed", "renderer process died", "renderer could not be restarted")):
+        return "crash"
+    return "error"
 
 
 def render_and_judge(w: Worker, spec: str, sf: SceneFile, ref: tuple[Frame, str], out: Path,
-          timeout: float) -> Result:
+                     timeout: float) -> Result:
     base = {"scene": sf.name, "renderer": spec, "reference": ref[1]}
     if ref[0] is None:  # the golden failed its sha256 or pin: ref[1] names the file
         return Result(**base, verdict="error", message=ref[1])
@@ -142,8 +403,10 @@ def render_and_judge(w: Worker, spec: str, sf: SceneFile, ref: tuple[Frame, str]
         return Result(**base, verdict="n/a", message=f"renderer lacks: {', '.join(missing)}")
     kind, payload, dt = w.render(sf.scene, timeout)
     base["flags"] = list(getattr(w, "flags", []))
+    if kind in ("timeout", "crash"):
+        return Result(**base, verdict=kind, message=str(payload).strip(), time_s=dt)
     if kind == "error":
-        return Result(**base, verdict="error", message=str(payload).strip(), time_s=dt)
+        return Result(**base, verdict=_error_verdict(str(payload)), message=str(payload).strip(), time_s=dt)
     why = check_frame(payload, sf.scene)
     if why:
         return Result(**base, verdict="error", message=why, time_s=dt)
@@ -163,25 +426,22 @@ def render_and_judge(w: Worker, spec: str, sf: SceneFile, ref: tuple[Frame, str]
                   stages=stages, findings=findings)
 
 
-def worker_info(w: Worker) -> dict:
-    """What run.json and the report record of a started renderer, its declaration included."""
-    return {"name": w.name, "available": w.available, "reason": w.reason, "info": w.info,
-            "capabilities": w.capabilities, "conventions": w.conventions.to_json()}
-
-
 # --------------------------------------------------------------------------- one pair at a time
 # Used by the pytest plugin (conformance.pytest_plugin), which runs one pair per test item.
 
 def run_pair(w: Worker, spec: str, sf: SceneFile, out: Path, timeout: float = DEFAULT_TIMEOUT_S,
-             ref: tuple[Frame, str] | None = None) -> Result:
-    """One (scene, renderer) pair on a started Worker, exactly as :func:`run` judges it.
+             ref: tuple[Frame, str] | None = None, retries: int = 0, expectations=None) -> Result:
+    """One (scene, renderer) pair on a started Worker, exactly as :func:`run` judges it
+    (retries and expectations included).
 
     Saves the reference and the renderer's frame under ``out/frames`` (for the report);
     ``ref`` defaults to :func:`reference`.
     """
+    from conformance.ci.expectations import Expectations
+
     ref = ref if ref is not None else reference(sf)
     save_frame(out, sf.name, "golden", ref[0])
-    return render_and_judge(w, spec, sf, ref, out, timeout)
+    return pair(w, spec, sf, {sf.name: ref}, out, timeout, retries, expectations or Expectations())
 
 
 def run_metadata(scenes: list[SceneFile], references: dict[str, str], renderers: dict[str, dict],
@@ -197,6 +457,7 @@ def run_metadata(scenes: list[SceneFile], references: dict[str, str], renderers:
         "machine": {"platform": platform.platform(), "python": platform.python_version(),
                     "cpus": os.cpu_count()},
         "renderers": renderers, "scenes": [{"name": s.name, "topic": s.topic, "description": s.description,
-                                            "requires": list(s.requires), "reference": references.get(s.name, "")}
+                                            "requires": list(s.requires), "reference": references.get(s.name, ""),
+                                            "tags": list(getattr(s, "tags", ()) or ())}
                                            for s in scenes],
     }

@@ -34,16 +34,16 @@ def test_crashing_leaking_and_huge_candidates_are_errors_and_the_run_goes_on(tmp
     res, _ = runner.run(select_scenes(SCENES[:2]), specs, tmp_path, timeout=60)
     by = {(r.scene, r.renderer): r for r in res}
     seg = by[("triangle_coverage", "candidates:Segfaults")]
-    assert seg.verdict == "error" and "crashed (exit code -11)" in seg.message
+    assert seg.verdict == "crash" and "crashed (exit code -11)" in seg.message
     leak = by[("triangle_coverage", "candidates:LeaksMemory")]
-    assert leak.verdict == "error" and ("MemoryError" in leak.message or "crashed" in leak.message)
+    assert leak.verdict in ("error", "crash") and ("MemoryError" in leak.message or "crashed" in leak.message)
     huge = by[("triangle_coverage", "candidates:HugeImage")]
     assert huge.verdict == "error" and "expected (128, 128, 3)" in huge.message
     neg = by[("triangle_coverage", "candidates:NegativeColors")]
     assert neg.verdict == "fail" and "negative values" in neg.message
     assert all(by[(s, "candidates:Good")].verdict == "pass" for s in SCENES[:2])
     # the crashing worker was restarted: its second scene also got a verdict
-    assert by[("cube_depth", "candidates:Segfaults")].verdict == "error"
+    assert by[("cube_depth", "candidates:Segfaults")].verdict == "crash"
     assert time.monotonic() - t0 < 120
 
 
@@ -51,7 +51,8 @@ def _comparable(path: Path) -> dict:
     out = {}
     for line in path.read_text().splitlines():
         d = json.loads(line)
-        d.pop("time_s")
+        for k in ("time_s", "seq", "mac"):  # when, in which order and under which run's key
+            d.pop(k)
         out[(d["scene"], d["renderer"])] = d
     return out
 

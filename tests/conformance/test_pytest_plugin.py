@@ -96,7 +96,8 @@ class _Config:
 
     def __init__(self, root: Path, out: str, scenes: list[str], workerid: str | None = None) -> None:
         self.invocation_params = SimpleNamespace(dir=root)
-        self.options = {"gfx_scene": scenes, "gfx_timeout": 60.0, "gfx_out": out}
+        self.options = {"gfx_scene": scenes, "gfx_timeout": 60.0, "gfx_out": out, "gfx_expectations": [],
+                        "gfx_retries": 0}
         if workerid:
             self.workerinput = {"workerid": workerid}
 
@@ -149,3 +150,15 @@ def test_plugin_under_xdist(project):
     lines = _results(project / "reports" / "pytest" / "results.jsonl")
     assert [(r["scene"], r["verdict"]) for r in lines] == [
         ("triangle_coverage", "pass"), ("triangle_coverage", "fail"), ("cube_depth", "pass"), ("cube_depth", "fail")]
+
+
+def test_a_spec_that_does_not_resolve_fails_its_items_and_a_listed_failure_that_passes_fails(project):
+    (project / "exp.toml").write_text('[[expect]]\nscene = "cube_depth"\nrenderer = "oracle"\nverdict = "fail"\n'
+                                      'reason = "pretend it is broken"\n')
+    p = _pytest(project, "-rfxX", "--gfx-renderer=no_such_module:Renderer", "--gfx-renderer=oracle",
+                "--gfx-scene=triangle_coverage", "--gfx-scene=cube_depth", "--gfx-expectations=exp.toml")
+    assert p.returncode == 1, p.stdout[-3000:]
+    # 2 items of the bad spec + the listed pair that passes fail; the other oracle pair and test_own pass
+    assert "3 failed, 2 passed" in p.stdout and "skipped" not in p.stdout
+    assert p.stdout.count("No module named 'no_such_module'") >= 2
+    assert "unexpected-pass: cube_depth x oracle" in p.stdout

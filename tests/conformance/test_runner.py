@@ -47,6 +47,8 @@ def test_faulty_candidates_get_error_and_the_run_goes_on(scenes, tmp_path):
     assert "non-finite" in msg[("triangle_coverage", "candidates:NaNs")]
     assert "returned str, not a Frame" in msg[("triangle_coverage", "candidates:NotAFrame")]
     assert "crashed (exit code 3)" in msg[("cube_depth", "candidates:CrashesOnCube")]
+    assert res[("cube_depth", "candidates:CrashesOnCube")].verdict == "crash"
+    assert res[("cube_depth", "candidates:Raises")].verdict == "error"
     # the crashing worker was restarted for the next scene, and the good one passed all
     assert res[("triangle_coverage", "candidates:CrashesOnCube")].verdict == "pass"
     assert all(res[(s, "candidates:Good")].verdict == "pass" for s in SCENES)
@@ -55,7 +57,7 @@ def test_faulty_candidates_get_error_and_the_run_goes_on(scenes, tmp_path):
 def test_hanging_candidate_times_out(scenes, tmp_path):
     res, _ = _run(scenes[:1], ["candidates:Hangs"], tmp_path, timeout=3.0)
     r = res[("triangle_coverage", "candidates:Hangs")]
-    assert r.verdict == "error" and "timed out after 3 s" in r.message
+    assert r.verdict == "timeout" and "timed out after 3 s" in r.message
 
 
 def test_capabilities_and_availability(scenes, tmp_path):
