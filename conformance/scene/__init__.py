@@ -180,6 +180,8 @@ SCHEMA: dict[str, F] = {
     "description": F("str", ""),
     "topic": F("str", required=True, doc="the seed section this scene exercises"),
     "requires": F("list[str]", [], doc="capabilities a renderer needs to draw the scene (see Capabilities)"),
+    "tags": F("list[str]", [], doc="labels for --tag / --skip-tag: the pipeline stage, topics, and quick "
+              "(renders in under a second on every built-in renderer)"),
     "reference": F("str", "none", choices=("none", "lanczos3", "gaussian"),
                    doc="also store a band-limited reference (64 spp, filtered) for aliasing metrics"),
     "ambient": F("color", 0.0, lo=0.0, hi=RADIANCE_MAX, doc="ambient intensity I_a"),
@@ -352,6 +354,10 @@ class SceneFile:
     @property
     def requires(self) -> tuple[str, ...]:
         return self.scene.requires
+
+    @property
+    def tags(self) -> tuple[str, ...]:
+        return tuple(self.raw.get("tags") or ())
 
     #: Whose checks a renderer that no check names is held to, in order of preference:
     #: the suite's GL rasterizer first (a candidate is judged as a rasterizer; its bars
@@ -679,7 +685,7 @@ def parse_scene(text: str, source: str = "<string>", name: str | None = None) ->
 def _render_hash(d: dict[str, Any], source: Path) -> str:
     import json
 
-    keep = {k: val for k, val in d.items() if k not in ("checks", "topic", "description", "requires")}
+    keep = {k: val for k, val in d.items() if k not in ("checks", "topic", "description", "requires", "tags")}
     h = hashlib.sha256(json.dumps(keep, sort_keys=True, default=str).encode())
     for t in [*d["textures"].values(), *d["meshes"]]:
         if t.get("file"):

@@ -13,7 +13,7 @@ import pytest
 
 from conformance import cli, report, runner
 from conformance.runner import record
-from conformance.scene import parse_scene, select_scenes
+from conformance.scene import select_scenes
 
 ROOT = Path(__file__).resolve().parents[2]
 HERE = Path(__file__).resolve().parent
@@ -129,11 +129,13 @@ def test_ctrl_c_exits_130_keeps_finished_pairs_and_drops_the_pair_in_flight(tmp_
     assert [json.loads(x)["verdict"] for x in results.read_text().splitlines()] == ["pass"] * 3
 
 
-def test_scene_names_that_differ_get_different_frame_folders(tmp_path):
-    text = (ROOT / "conformance/scenes/triangle_coverage.toml").read_text()
-    a = parse_scene('name = "x y"\n' + text, str(tmp_path / "a.toml"))
-    b = parse_scene('name = "x_y"\n' + text, str(tmp_path / "b.toml"))
-    assert runner.safe_name("x y") != runner.safe_name("x_y") == "x_y"
-    runner.run([a, b], ["oracle"], tmp_path / "out")
-    folders = sorted(p.name for p in (tmp_path / "out" / "frames").iterdir())
-    assert len(folders) == 2 and "x_y" in folders
+def test_names_that_differ_get_different_frame_folders(tmp_path):
+    """Renderer specs hold ':' and '/' (scene names are restricted at load): a name that is
+    not file-safe gets a hash, so two names never share a folder."""
+    names = ["x y", "x_y", "x:y", "x/y", "pkg.mod:Class", "pkg.mod_Class", "..", "."]
+    assert len({runner.safe_name(n) for n in names}) == len(names)
+    assert runner.safe_name("x_y") == "x_y" and runner.safe_name("cube_depth") == "cube_depth"
+    assert all("/" not in runner.safe_name(n) and not runner.safe_name(n).startswith(".") for n in names)
+    runner.run(select_scenes(["cube_depth"]), ["oracle", "ci_candidates:Toggle"], tmp_path / "out")
+    files = sorted(p.name for p in (tmp_path / "out" / "frames" / "cube_depth").iterdir())
+    assert len(files) == 3 and "oracle.npz" in files and "golden.npz" in files
