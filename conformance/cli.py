@@ -277,6 +277,10 @@ def cmd_merge(args) -> int:
         print(f"warning: {w}", file=sys.stderr)
     print(f"merged {len(records)} pairs from {len(args.folders)} folders into {args.out}")
     print(f"report: {report.build(Path(args.out))}")
+    if args.junit:
+        from conformance.ci import junit
+
+        print(f"junit: {junit.write(Path(args.junit), records, Path(args.out))}")
     from conformance.runner import exit_failing
 
     return EXIT_FAIL if any(exit_failing(d["verdict"], STRICT) for d in records) else EXIT_OK
@@ -398,6 +402,7 @@ def parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("merge", help="combine shard output folders into one results file and report")
     sp.add_argument("folders", nargs="+", help="the shards' output folders")
     sp.add_argument("--out", required=True, help="the merged output folder")
+    sp.add_argument("--junit", metavar="FILE", help="write a JUnit XML file of the merged pairs")
     sp.set_defaults(func=cmd_merge)
     sp = sub.add_parser("report", help="rebuild the HTML report from OUT/results.jsonl")
     sp.add_argument("out")
