@@ -5,6 +5,8 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# Exact versions and sha256 hashes of every Python dependency (all extras); `make lock` updates it.
+LOCK := requirements.lock
 # Mesa's software EGL for pyrender; libLLVM 19 for Mitsuba's llvm variant; Mesa's
 # lavapipe Vulkan driver and the Vulkan loader for pygfx (wgpu); chromium for the
 # report's browser tests; bubblewrap sandboxes candidate renderers.
@@ -13,7 +15,7 @@ DEB_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 libllvm19 mesa-vul
 OUT ?= reports/latest
 JOBS ?= 1
 
-.PHONY: setup sysdeps run test lint bench golden clean
+.PHONY: setup sysdeps run test lint bench golden clean lock
 
 setup: sysdeps $(STAMP)
 
@@ -30,10 +32,11 @@ sysdeps:
 	  echo "note: not root or no apt-get; external renderers need the Debian packages: $(DEB_PACKAGES)"; \
 	fi
 
-$(STAMP): pyproject.toml examples/mini_raster/pyproject.toml
+$(STAMP): pyproject.toml $(LOCK) examples/mini_raster/pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[all]'
+	$(BIN)/python -m pip install -q --require-hashes --no-deps -r $(LOCK)
+	# the project itself, from this work tree (its dependencies are all in the lock)
+	$(BIN)/python -m pip install -q --no-deps -e .
 	# the example candidate, installed as an outside package is (entry point "mini")
 	$(BIN)/python -m pip install -q --no-deps -e examples/mini_raster
 	@touch $(STAMP)
@@ -58,6 +61,15 @@ bench: setup
 
 golden: setup
 	$(BIN)/conformance golden regenerate
+
+# Regenerate requirements.lock after changing the dependencies in pyproject.toml
+# (pip-compile in its own venv, so the project's .venv stays as the lock makes it).
+lock:
+	@test -x .venv-lock/bin/pip-compile || { $(PYTHON) -m venv .venv-lock && .venv-lock/bin/python -m pip install -q pip-tools; }
+	.venv-lock/bin/pip-compile --quiet --generate-hashes --allow-unsafe --strip-extras --extra all \
+	  --no-emit-index-url --no-emit-find-links -o $(LOCK) pyproject.toml
+	# the project itself is not a locked dependency (it is installed from the work tree)
+	$(PYTHON) -c "import re, pathlib; p = pathlib.Path('$(LOCK)'); p.write_text(re.sub(r'# WARNING: pip install will require[^\n]*\n#[^\n]*\ngfx-oracle @ [^\n]*\n(    #[^\n]*\n)*', '', p.read_text()))"
 
 clean:
 	rm -rf $(VENV) reports/latest
