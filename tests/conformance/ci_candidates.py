@@ -13,7 +13,7 @@ from conformance.renderers.base import Renderer
 from oracle.pipeline import render
 from oracle.scene import Frame
 
-ALL = frozenset({"coverage", "depth", "perspective", "orthographic", "unlit", "vertex_color", "blinn_phong",
+ALL = frozenset({"coverage", "depth", "perspective", "orthographic", "unlit", "vertex_color", "blinn_phong", "top_left_rule",
                  "phong_shading"})
 
 
