@@ -311,8 +311,6 @@ def cmd_golden(args) -> int:
     from conformance.ci import goldens
 
     if args.action == "regenerate":
-        if args.stale and args.scene:
-            raise UsageError("golden regenerate: give --stale or --scene, not both")
         scenes = _scenes(args)
         return goldens.regenerate(scenes, stale_only=args.stale, preview=Path(args.preview))
     scenes = _scenes(args)
@@ -387,7 +385,8 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument("action", choices=("regenerate", "verify"))
     sp.add_argument("--scene", action="append", help="name, glob, !negative or .toml path (repeatable)")
     sp.add_argument("--stale", action="store_true",
-                    help="regenerate only the goldens whose scene changed or that are missing")
+                    help="regenerate only the goldens (of the --scene selection) whose scene changed or that "
+                         "are missing")
     sp.add_argument("--preview", default="reports/golden-preview.html",
                     help="where regenerate writes the old-against-new page (default: %(default)s)")
     sp.set_defaults(func=cmd_golden)

@@ -44,11 +44,17 @@ def plan(scenes: list[SceneFile], root: Path | None = None) -> list[Planned]:
     out = []
     for sf in scenes:
         new = render(sf.scene).color
-        old, _ = golden.load_golden(sf, root)
+        try:
+            old, _ = golden.load_golden(sf, root)
+        except golden.GoldenError:  # bytes that match neither manifest nor pin: read as they are
+            old = None
         if old is None:  # stale or missing: compare with the file the manifest names, if any
             entry = golden.read_manifest(root).get("scenes", {}).get(sf.name)
             p = (root or golden.golden_dir()) / entry["file"] if entry else None
-            old = golden.read_frame(p) if p is not None and p.is_file() else None
+            try:
+                old = golden.read_frame(p) if p is not None and p.is_file() else None
+            except (OSError, ValueError, KeyError):
+                old = None
         if old is None:
             out.append(Planned(sf, "new", float("inf"), new.shape[0] * new.shape[1], None, new))
             continue
