@@ -212,7 +212,7 @@ def load_results(out: Path, warnings: list[str] | None = None) -> list[dict]:
     if not p.exists():
         warnings.append("results.jsonl is missing: no pairs to show")
         return []
-    return _record.read_results(p, _record.run_key(Path(out)), warnings)
+    return _record.read_results(p, _record.run_key(Path(out)), warnings, strict=False)
 
 
 def _load_meta(out: Path, warnings: list[str]) -> dict:
@@ -382,7 +382,8 @@ def build(out: Path) -> Path:
         counts = {v: sum(1 for r in results if r.get("verdict") == v) for v in VERDICTS}
         other = len(results) - sum(counts.values())
         rows = []
-        for s in scenes:
+        for s, a in zip(scenes, scene_assets, strict=True):
+            thumbs = thumbnails(a)
             row_cells = []
             for rn in renderers:
                 r = cells.get((s, rn))
@@ -392,10 +393,11 @@ def build(out: Path) -> Path:
                 row_cells.append({"verdict": str(r.get("verdict") or "unknown"), "vclass": _vclass(r.get("verdict")),
                                   "href": f"scenes/{scene_slug[s]}.html#r-{rslug[rn]}", "worst": worst_metric(r),
                                   "title": str(r.get("message") or ""), "time": _time(r.get("time_s")),
-                                  "flags": [str(f) for f in (r.get("flags") or [])]})
+                                  "flags": [str(f) for f in (r.get("flags") or [])], "thumb": thumbs.get(rn)})
             failing = any(c and c["verdict"] in FAILING for c in row_cells)
             rows.append({"scene": s, "page": f"scenes/{scene_slug[s]}.html", "failing": failing,
-                         "topic": str(smeta.get(s, {}).get("topic") or ""), "cells": row_cells})
+                         "topic": str(smeta.get(s, {}).get("topic") or ""), "cells": row_cells,
+                         "thumb": thumbs.get("golden")})
         build_s = time.perf_counter() - t0
         html = env.get_template("index.html").render(
             rows=rows, renderers=_renderer_rows(renderers, meta, results), run=_run_rows(meta), counts=counts,
@@ -414,6 +416,17 @@ def build(out: Path) -> Path:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return out / "index.html"
+
+
+def thumbnails(a: dict) -> dict[str, str]:
+    """Frame label (``golden`` or a renderer spec) -> the index page's relative link to the
+    PNG of that frame the scene page shows (its side-by-side strip)."""
+    out = {}
+    for f in a.get("strip") or []:
+        src = str(f.get("src") or "")
+        if src.startswith("../images/"):
+            out[str(f.get("label"))] = src[len("../"):]
+    return out
 
 
 def _speed_page(out: Path, tmp: Path, env: Environment) -> None:

@@ -244,12 +244,15 @@ class ResultsFile:
             os.fsync(f.fileno())
 
 
-def read_results(path: Path, key: bytes | None, warnings: list[str] | None = None) -> list[dict]:
+def read_results(path: Path, key: bytes | None, warnings: list[str] | None = None,
+                 strict: bool = True) -> list[dict]:
     """The judge's records in a results file, one per pair, in writing order.
 
     Lines that are not JSON objects with well-typed fields are skipped (a torn last line,
     garbage); with ``key``, so are lines whose MAC does not verify. Each skip is noted in
-    ``warnings``. Of several records of one pair the last valid one is kept.
+    ``warnings``. Of several records of one pair the last valid one is kept. Not
+    ``strict`` (the report, which shows what it can): a record needs only string
+    ``scene`` and ``renderer`` fields.
     """
     warnings = warnings if warnings is not None else []
     try:
@@ -272,7 +275,9 @@ def read_results(path: Path, key: bytes | None, warnings: list[str] | None = Non
             if not torn:
                 warnings.append(f"{path.name} line {i} is not valid JSON ({getattr(e, 'msg', e)}): skipped")
             continue
-        why = check_record(d)
+        why = check_record(d) if strict else (
+            "" if isinstance(d, dict) and isinstance(d.get("scene"), str) and isinstance(d.get("renderer"), str)
+            else "no scene and renderer")
         if why:
             warnings.append(f"{path.name} line {i}: {why}: skipped")
             continue

@@ -19,4 +19,37 @@
     img.addEventListener("mouseenter", function () { img.setAttribute("src", other); });
     img.addEventListener("mouseleave", function () { img.setAttribute("src", own); });
   });
+  // flicker / swipe between any two frames of the strip
+  var ia = document.getElementById("cmp-img-a");
+  var ib = document.getElementById("cmp-img-b");
+  var sa = document.getElementById("cmp-a");
+  var sb = document.getElementById("cmp-b");
+  var pos = document.getElementById("cmp-pos");
+  if (ia && ib && sa && sb && pos) {
+    var timer = null;
+    var mode = function () {
+      var m = document.querySelector("input[name=cmp-mode]:checked");
+      return m ? m.value : "swipe";
+    };
+    var update = function () {
+      ia.setAttribute("src", sa.value);
+      ib.setAttribute("src", sb.value);
+      if (timer !== null) { clearInterval(timer); timer = null; }
+      ib.style.visibility = "visible";
+      if (mode() === "swipe") {
+        ib.style.clipPath = "inset(0 " + (100 - Number(pos.value)) + "% 0 0)";
+      } else {
+        ib.style.clipPath = "none";
+        timer = setInterval(function () {
+          ib.style.visibility = ib.style.visibility === "hidden" ? "visible" : "hidden";
+        }, 500);
+      }
+    };
+    [sa, sb, pos].forEach(function (el) { el.addEventListener("input", update); });
+    [sa, sb].forEach(function (el) { el.addEventListener("change", update); });
+    document.querySelectorAll("input[name=cmp-mode]").forEach(function (el) {
+      el.addEventListener("change", update);
+    });
+    update();
+  }
 })();
