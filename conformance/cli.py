@@ -122,13 +122,14 @@ def cmd_list(args) -> int:
                      "reason": w.reason, "info": w.info, "conventions": w.conventions.to_json(),
                      "conventions_error": w.conventions_error})
         w.stop()
-    sc = [{"name": s.name, "topic": s.topic, "requires": list(s.requires)} for s in scenes]
+    sc = [{"name": s.name, "topic": s.topic, "requires": list(s.requires), "tags": list(s.tags)} for s in scenes]
     if args.json:
         print(json.dumps({"scenes": sc, "renderers": rows}, indent=2))
         return EXIT_OK
     print("scenes:")
     for s in sc:
-        print(f"  {s['name']:<24} {s['topic']}\n  {'':<24} requires: {', '.join(s['requires'])}")
+        print(f"  {s['name']:<24} {s['topic']}\n  {'':<24} requires: {', '.join(s['requires'])}"
+              f"\n  {'':<24} tags: {', '.join(s['tags'])}")
     print("renderers:")
     for r in rows:
         state = "available" if r["available"] else f"unavailable: {r['reason']}"
@@ -351,7 +352,9 @@ def parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="cmd", required=True)
     sp = sub.add_parser("list", help="scenes, renderers, capabilities, availability")
     sp.add_argument("--json", action="store_true")
-    sp.add_argument("--scene", action="append")
+    sp.add_argument("--scene", action="append", help="name, glob, !negative or .toml path (repeatable)")
+    sp.add_argument("--tag", action="append", help="only scenes with this tag (repeatable)")
+    sp.add_argument("--skip-tag", action="append", help="not the scenes with this tag (repeatable)")
     sp.set_defaults(func=cmd_list)
     sp = sub.add_parser("run", help="render scenes with renderers and write a report")
     sp.add_argument("--renderer", default="oracle",

@@ -47,11 +47,16 @@ def costs() -> dict[str, float]:
         return {}
 
 
-def split(scenes: list[SceneFile], n: int, table: dict[str, float] | None = None) -> list[list[SceneFile]]:
-    """The ``n`` shards of ``scenes`` (each in the input order); see the module docstring."""
+def scene_costs(scenes: list[SceneFile], table: dict[str, float] | None = None) -> dict[str, float]:
+    """The cost a shard split counts for each scene (the table's, else its median)."""
     table = costs() if table is None else table
     default = statistics.median(table.values()) if table else 1.0
-    cost = {s.name: max(table.get(s.name, default), 1e-3) for s in scenes}
+    return {s.name: max(table.get(s.name, default), 1e-3) for s in scenes}
+
+
+def split(scenes: list[SceneFile], n: int, table: dict[str, float] | None = None) -> list[list[SceneFile]]:
+    """The ``n`` shards of ``scenes`` (each in the input order); see the module docstring."""
+    cost = scene_costs(scenes, table)
     loads, members = [0.0] * n, [set() for _ in range(n)]
     for s in sorted(scenes, key=lambda s: (-cost[s.name], s.name)):
         k = min(range(n), key=lambda j: (loads[j], j))

@@ -196,7 +196,8 @@ def test_two_shards_merged_equal_a_single_run_pair_for_pair(tmp_path, capsys):
 
 def test_shards_are_deterministic_disjoint_complete_and_balanced_by_cost():
     scenes = select_scenes(None)
-    costs = shards.costs()
+    costs = shards.scene_costs(scenes)
+    assert sum(n in shards.costs() for n in costs) >= len(costs) - 2  # measured, bar newly added scenes
     for n in (2, 3, 4):
         parts = shards.split(scenes, n)
         assert parts == shards.split(scenes, n)
@@ -236,7 +237,8 @@ def test_every_canonical_scene_is_tagged_and_tags_select():
     scenes = select_scenes(None)
     stages = {"transform", "rasterization", "visibility", "interpolation", "shading", "texturing", "shadows",
               "geometry"}
-    assert all(set(s.tags) & stages for s in scenes)
+    untagged = [s.name for s in scenes if not set(s.tags) & stages]
+    assert not untagged, f"give these scenes tags = [<stage>, ...] (one of {sorted(stages)}): {untagged}"
     quick = select.choose(None, tags=["quick"])
     assert quick and all("quick" in s.tags for s in quick)
     no_shadow = select.choose(["!shadow_*"])
@@ -258,3 +260,27 @@ def test_tags_do_not_touch_the_goldens():
     assert retagged != text
     assert parse_scene(retagged, "a.toml").sha256 == parse_scene(text, "a.toml").sha256
     assert os.environ.get("GFX_ORACLE_KEY_DIR")
+
+
+def test_expectation_lines_match_scope_and_known_flakes_without_rendering():
+    from conformance.ci.expectations import Expectations, parse
+    from conformance.runner.record import Result
+
+    exp = Expectations(parse(
+        'renderer = "pyrender"\n'
+        '[[expect]]\nscene = "far_*"\nverdict = "fail"\nreason = "float32"\nscope = { GL_RENDERER = "llvmpipe*" }\n'
+        '[[expect]]\nscene = "shadow_acne"\nverdict = "flake"\nreason = "races in the driver"\n', "x.toml"))
+    llvmpipe, other = {"GL_RENDERER": "llvmpipe (LLVM 15.0.6, 256 bits)"}, {"GL_RENDERER": "NVIDIA RTX"}
+
+    def verdict(scene, judged, config):
+        return exp.apply(Result(scene=scene, renderer="pyrender", verdict=judged), config).verdict
+
+    assert verdict("far_from_origin", "fail", llvmpipe) == "expected-fail"
+    assert verdict("far_from_origin", "fail", other) == "fail"  # out of the line's scope
+    assert verdict("far_from_origin", "pass", llvmpipe) == "unexpected-pass"
+    assert verdict("far_from_origin", "crash", llvmpipe) == "crash"  # another failure than the listed one
+    assert verdict("shadow_acne", "fail", other) == "expected-fail"
+    assert verdict("shadow_acne", "pass", other) == "pass"
+    assert verdict("cube_depth", "fail", llvmpipe) == "fail"
+    r = exp.apply(Result(scene="far_from_origin", renderer="mitsuba", verdict="fail"), llvmpipe)
+    assert r.verdict == "fail"  # the file's renderer only
