@@ -9,7 +9,8 @@ under ``bwrap`` (docs/SECURITY.md, "Security model"):
   installed venv and its own files stay importable and runnable; nothing can be written);
 - ``--tmpfs`` over the folders a candidate must not read: the goldens, the run's output
   folder, the project's ``reports/`` and git folders, the user's home (folders it needs
-  under the home, such as the venv or the project, are bound back read-only);
+  under the home, such as the venv, the project or a toolchain on ``PATH`` like
+  ``~/.pyenv``, are bound back read-only);
 - its own empty, writable temporary folder (``TMPDIR``, ``HOME``), made by the judge for
   this worker and deleted after it;
 - ``--unshare-net`` (no network, not even abstract unix sockets), ``--unshare-pid`` with
@@ -20,7 +21,7 @@ under ``bwrap`` (docs/SECURITY.md, "Security model"):
 - ``--args FD``: bwrap's own arguments (which name the hidden folders) come through a pipe,
   so the sandbox's PID 1 has no telling command line;
 - a cleaned environment: no ``GFX_ORACLE_*``, no ``PYTHONPATH``, no variable whose value
-  names a hidden folder.
+  names a hidden folder of the suite.
 
 Where ``bwrap`` cannot run (not installed, user namespaces refused, not Linux),
 :func:`probe` says why, the worker runs unsandboxed with the cleaned environment and its
@@ -131,8 +132,11 @@ def _inside(p: Path, d: Path) -> bool:
 
 def clean_env(env: dict[str, str], hidden: list[Path], tmp: Path) -> dict[str, str]:
     """The environment a candidate gets: ``env`` without the suite's variables, without any
-    value that names a hidden folder, with its own temporary folder as TMPDIR and HOME."""
-    names = [str(h) for h in hidden]
+    value that names a hidden folder of the suite (goldens, output, reports, git), with its
+    own temporary folder as TMPDIR, HOME and the XDG runtime and cache folders (the real
+    ones are hidden or empty in the sandbox)."""
+    home = Path(env["HOME"]).resolve() if env.get("HOME") else None
+    names = [str(h) for h in hidden if h != home]  # the home is hidden, but PATH may name it
     out = {}
     for k, v in env.items():
         if k.startswith(SECRET_PREFIXES) or k in SECRET_NAMES:
@@ -176,11 +180,35 @@ def bwrap_args(hidden: list[Path], keep: list[Path], tmp: Path) -> list[str]:
     return args
 
 
+def _toolchains(env: dict[str, str]) -> list[Path]:
+    """Toolchains installed under the home that a command may need: for each ``PATH`` entry
+    under it, the home's folder that holds it (``~/.pyenv`` for ``~/.pyenv/shims``,
+    ``~/.cargo``), and ``*_ROOT`` / ``*_HOME`` variables naming a folder there
+    (``PYENV_ROOT``, ``RUSTUP_HOME``; not the ``XDG_*`` ones: configuration, not tools)."""
+    home = Path(env["HOME"]).resolve() if env.get("HOME") else None
+    if home is None or home == Path("/"):
+        return []
+    out = []
+    for p in env.get("PATH", "").split(os.pathsep):
+        if p and os.path.isabs(p):
+            r = Path(p).resolve()
+            if home in r.parents:
+                out.append(home / r.relative_to(home).parts[0])
+    for k, v in env.items():
+        if k.endswith(("_ROOT", "_HOME")) and not k.startswith("XDG_") and v and os.path.isabs(v):
+            r = Path(v).resolve()
+            if home in r.parents and r.is_dir():
+                out.append(r)
+    return out
+
+
 def keep_paths(argv0: str | None = None) -> list[Path]:
     """Folders a candidate needs to run: the interpreter's prefixes, the project, the
-    current folder, every ``sys.path`` entry and a command's program folder."""
+    current folder, every ``sys.path`` entry, a command's program folder and the
+    toolchains under the home on its ``PATH`` (:func:`_toolchains`)."""
     ks = [Path(sys.prefix), Path(sys.base_prefix), ROOT, Path.cwd()]
     ks += [Path(p) for p in sys.path if p and os.path.isabs(p)]
+    ks += _toolchains(dict(os.environ))
     if argv0 and os.sep in argv0:
         ks.append(Path(argv0).resolve().parent)
     out = []

@@ -42,12 +42,16 @@ def test_bwrap_runs_with_every_namespace_flag_here():
 
 def test_clean_env_drops_the_suites_variables_and_paths(tmp_path):
     out = tmp_path / "out"
+    home = tmp_path / "home"
+    home.mkdir()
     env = {"GFX_ORACLE_GOLDEN_DIR": "/g", "GFX_ORACLE_CMD_TIMEOUT": "5", "PYTHONPATH": "/src",
-           "RESULTS": f"{out}/results.jsonl", "PATH": "/usr/bin", "LANG": "C.UTF-8", "HOME": "/root"}
-    got = sandbox.clean_env(env, [out], tmp_path / "t")
+           "RESULTS": f"{out}/results.jsonl", "PATH": f"{home}/.cargo/bin:/usr/bin", "LANG": "C.UTF-8",
+           "HOME": str(home)}
+    got = sandbox.clean_env(env, [out, home], tmp_path / "t")
     t = str(tmp_path / "t")
-    assert got == {"PATH": "/usr/bin", "LANG": "C.UTF-8", "HOME": t, "TMPDIR": t, "TMP": t, "TEMP": t,
-                   "XDG_RUNTIME_DIR": t, "XDG_CACHE_HOME": f"{t}/.cache"}
+    # the home is hidden too, but a PATH naming it is no secret of the suite's: it stays
+    assert got == {"PATH": f"{home}/.cargo/bin:/usr/bin", "LANG": "C.UTF-8", "HOME": t, "TMPDIR": t, "TMP": t,
+                   "TEMP": t, "XDG_RUNTIME_DIR": t, "XDG_CACHE_HOME": f"{t}/.cache"}
 
 
 def test_without_bwrap_the_run_goes_on_and_says_so_loudly(tmp_path, monkeypatch, capsys):
@@ -262,3 +266,18 @@ def test_sigkill_of_the_judge_kills_an_unsandboxed_worker_too(tmp_path):
         assert [p for p in family if not _gone(p)] == []
     finally:
         judge.kill()
+
+
+def test_a_command_on_a_path_under_the_home_runs_and_the_rest_of_the_home_stays_hidden(tmp_path, monkeypatch):
+    home = tmp_path / "home"
+    (home / ".tool" / "bin").mkdir(parents=True)
+    (home / "secret.txt").write_text("not for candidates")
+    tool = home / ".tool" / "bin" / "mytool"
+    tool.write_text(f"#!/bin/sh\n[ -e {home}/secret.txt ] && {{ echo 'saw the secret' >&2; exit 7; }}\n"
+                    f"exec {PY} {ROOT}/examples/mini_raster/cmd_render.py \"$@\"\n")
+    tool.chmod(0o755)
+    monkeypatch.setenv("HOME", str(home))
+    monkeypatch.setenv("PATH", f"{home / '.tool' / 'bin'}{os.pathsep}{os.environ['PATH']}")
+    res, meta = runner.run(select_scenes(["triangle_coverage"]), ["cmd:mytool"], tmp_path / "out", timeout=60)
+    assert meta["renderers"]["cmd:mytool"]["info"]["sandbox"] == "bwrap"
+    assert res[0].verdict == "pass", res[0].message  # found through PATH, and it never saw the secret
