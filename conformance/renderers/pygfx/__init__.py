@@ -2,8 +2,8 @@
 
 The device is pygfx's shared one (``pygfx.renderers.wgpu.get_shared``) on the Vulkan
 adapter (lavapipe, ``mesa-vulkan-drivers``); the passes are drawn with wgpu-py, the GPU
-layer pygfx is built on, not with pygfx's own renderer (whose color target is 8-bit
-sRGB, which has no MSAA, and whose output pass gamma-encodes: docs/RENDERERS.md).
+layer pygfx is built on, not with pygfx's own renderer (whose internal color target is
+8-bit sRGB and which has no MSAA: docs/RENDERERS.md).
 
 - Conventions, declared (``PygfxRenderer.conventions``) rather than corrected: WebGPU's
   framebuffer origin is the top-left (row 0 is the image's top row, no flip), its 4x
