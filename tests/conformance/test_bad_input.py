@@ -4,6 +4,7 @@ the file, the field and the accepted range, exit status 2, and no traceback."""
 import os
 import struct
 import zlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -420,11 +421,14 @@ def test_gltf_whose_buffer_is_a_fifo_is_refused_unopened(tmp_path, capsys, alarm
     _refused(path, tmp_path, capsys, "meshes[0].file", "'m.gltf' is not a readable mesh", "use .glb")
 
 
-def test_texture_that_is_a_character_device_is_refused(tmp_path, capsys, alarm):
-    # /dev/zero never ends: a device node with its numbers (1, 5) inside the scene's folder
-    if os.geteuid() != 0:
-        pytest.skip("mknod needs root (CI runs as root)")
-    os.mknod(tmp_path / "zero.png", 0o600 | __import__("stat").S_IFCHR, os.makedev(1, 5))
+def test_scene_and_texture_that_are_character_devices_are_refused(tmp_path, capsys, alarm):
+    # /dev/zero never ends: a scene path linked to it, and a device node (1, 5) as a texture
+    os.symlink("/dev/zero", tmp_path / "zero.toml")
+    _refused(tmp_path / "zero.toml", tmp_path, capsys, "zero.toml is a character device")
+    try:
+        os.mknod(tmp_path / "zero.png", 0o600 | __import__("stat").S_IFCHR, os.makedev(1, 5))
+    except PermissionError:  # no CAP_MKNOD here: the scene case above covers the check
+        return
     path = tmp_path / "dev_tex.toml"
     path.write_text(TEXTURED.replace("TEX", "zero.png"))
     _refused(path, tmp_path, capsys, "textures.t.file", "zero.png is a character device")
@@ -529,18 +533,23 @@ def test_bad_out_folders(where, expect, tmp_path, capsys):
 
 
 def test_read_only_out_folder_is_refused(tmp_path, capsys):
-    # a read-only mount refuses writes even to root (chmod does not)
+    # a read-only mount refuses writes even to root (chmod does not); without the right to
+    # mount, sysfs (read-only in containers, no regular files anywhere) does the same
     import subprocess
 
     ro = tmp_path / "ro"
     ro.mkdir()
-    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(ro)]).returncode:
-        pytest.skip("needs root to mount a read-only tmpfs (CI runs as root)")
+    mounted = os.geteuid() == 0 and not subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(ro)],
+                                                      capture_output=True).returncode
+    out = ro / "o" if mounted else Path("/sys/fs/gfx-oracle-out")
     try:
-        rc, _out, err = run_cli(["run", "--scene", "triangle_coverage", "--out", str(ro / "o")], capsys)
+        rc, _out, err = run_cli(["run", "--scene", "triangle_coverage", "--out", str(out)], capsys)
     finally:
-        subprocess.run(["umount", str(ro)])
-    assert rc == 2 and "Traceback" not in err and "cannot write there (Read-only file system)" in err, err
+        if mounted:
+            subprocess.run(["umount", str(ro)])
+    assert rc == 2 and "Traceback" not in err and f"--out {out}: cannot write there" in err, err
+    if mounted:
+        assert "(Read-only file system)" in err
 
 
 def test_report_over_a_results_directory_is_refused(tmp_path, capsys):
@@ -549,23 +558,48 @@ def test_report_over_a_results_directory_is_refused(tmp_path, capsys):
     assert rc == 2 and "Traceback" not in err and "is not a regular file" in err
 
 
+SMALL_RUN = ["run", "--renderer", "oracle", "--scene", "triangle_coverage", "--scene", "cube_depth",
+             "--scene", "sphere_blinn_phong"]
+
+
 def test_full_disk_under_out_is_a_clean_error(tmp_path, capsys):
     # a real full disk: a 24 KiB tmpfs fills while the run writes frames and results
     import subprocess
 
     disk = tmp_path / "disk"
     disk.mkdir()
-    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=24k", "tmpfs", str(disk)]).returncode:
-        pytest.skip("needs root to mount a small tmpfs (CI runs as root)")
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=24k", "tmpfs", str(disk)],
+                                           capture_output=True).returncode:
+        return test_file_size_limit_under_out_is_a_clean_error(tmp_path)  # no right to mount here
     try:
-        rc, _out, err = run_cli(["run", "--renderer", "oracle", "--scene", "triangle_coverage", "--scene", "cube_depth",
-                                 "--scene", "sphere_blinn_phong", "--out", str(disk / "o")], capsys)
+        rc, _out, err = run_cli([*SMALL_RUN, "--out", str(disk / "o")], capsys)
         kept = sorted(p.name for p in (disk / "o").rglob("*"))
     finally:
         subprocess.run(["umount", str(disk)])
     assert rc == 2 and "Traceback" not in err, err
     assert "No space left on device" in err and "files already written are kept" in err
     assert "frames" in kept  # what was written before the disk filled is still there
+
+
+def test_file_size_limit_under_out_is_a_clean_error(tmp_path):
+    # RLIMIT_FSIZE (SIGXFSZ ignored) makes the first large write fail with EFBIG, like a full disk
+    import resource
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (16 * 1024, 16 * 1024))
+
+    root = Path(__file__).resolve().parents[2]
+    p = subprocess.run([sys.executable, "-m", "conformance.cli", *SMALL_RUN, "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True, env=dict(os.environ, PYTHONPATH=str(root)), cwd=root,
+                       preexec_fn=limit, timeout=600)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    assert "File too large" in p.stderr and "files already written are kept" in p.stderr
+    assert (tmp_path / "o" / "frames").is_dir()
 
 
 @pytest.mark.parametrize("exc, expect", [
