@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import difflib
 import re
+from collections.abc import Iterable
 from typing import Any
 
 from conformance.scene import budgets, textures
@@ -87,7 +88,8 @@ def pattern_problem(pat: str) -> str:
             "digits, '_', '-', '.'; give a path ending in .toml for a file)")
 
 
-def suggest(key: str, options) -> str:
+def suggest(key: str, options: Iterable[str]) -> str:
+    """A did-you-mean for ``key`` among ``options`` ("" when none is close)."""
     close = difflib.get_close_matches(key, list(options), n=1)
     return f" (did you mean '{close[0]}'?)" if close else ""
 
