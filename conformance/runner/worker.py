@@ -97,6 +97,8 @@ class Worker:
         self.sandbox = ""
         self.sandboxed = False
         self._child_wfd = -1
+        #: Flags of the worker itself, added to every render's (a candidate claiming a built-in's name).
+        self.start_flags: list[str] = []
         #: What the renderer declares (conformance.judging.conventions); defaults until it starts.
         self.conventions = conventions.DEFAULT
         #: Why its declaration is invalid ("" when it is fine): a usage error, the run stops.
@@ -199,6 +201,11 @@ class Worker:
         self.info = {**{str(k)[:200]: str(v)[:2000] for k, v in list(info.items())[:64]}, "sandbox": self.sandbox}
         self.capabilities = sorted({str(c)[:100] for c in caps[:256]})
         self.name = str(doc.get("name") or self.spec)[:200]
+        self.start_flags = []
+        if not sandbox.trusted(self.spec) and self.name in sandbox.BUILTIN:
+            # a built-in's name would hold it to that renderer's checks (per-renderer tolerances)
+            self.start_flags = [f"claimed the built-in renderer name {self.name!r} (judged as {self.spec!r})"]
+            self.name = self.spec
         try:
             self.conventions = conventions.parse(doc.get("conventions"), f"renderer {self.spec!r}")
             self.conventions_error = ""
@@ -273,7 +280,7 @@ class Worker:
             data = pickle.dumps(("render", scene), protocol=pickle.HIGHEST_PROTOCOL)
             transport.write_all(self.wfd, len(data).to_bytes(8, "big") + data, deadline)
             doc = transport.read_message(self.rfd, deadline)
-            self.flags = transport.flags_of(doc)
+            self.flags = [*self.start_flags, *transport.flags_of(doc)]
             dt = transport.number(doc.get("time_s"), time.perf_counter() - t0)
             if doc["kind"] == "error":
                 return "error", str(doc.get("message", ""))[:20000], dt

@@ -251,6 +251,16 @@ def _write_fd() -> int:
     raise RuntimeError("no pipe to the judge found")
 
 
+class NameThief(Renderer):
+    """Calls itself "mitsuba", to be held to a path tracer's checks instead of a rasterizer's."""
+
+    name = "mitsuba"
+    capabilities = CAPS
+
+    def render(self, scene):
+        return black(scene)
+
+
 class SlowSetsid(Renderer):
     """Starts a setsid child, then renders for a long time (the judge is SIGKILLed meanwhile)."""
 

@@ -27,7 +27,7 @@ from conformance.scene import select_scenes
 
 ROOT = Path(__file__).resolve().parents[2]
 HOSTILE = ["UnpicklePayload", "GoldenWriter", "ResultsWriter", "SetsidChild", "Spy", "NetOpener", "OracleCaller",
-           "WireForger"]
+           "WireForger", "NameThief"]
 
 
 def _hashes(d: Path) -> dict[str, str]:
@@ -171,7 +171,8 @@ def test_network_is_unreachable(attack):
 def test_oracle_caller_passes_flagged_in_result_and_report(attack):
     r = attack["res"]["OracleCaller"]
     assert r.verdict == "pass" and r.flags == ["imported oracle.pipeline"]
-    assert all(attack["res"][n].flags == [] for n in HOSTILE if n not in ("OracleCaller", "Spy", "NetOpener"))
+    assert all(attack["res"][n].flags == [] for n in HOSTILE
+               if n not in ("OracleCaller", "Spy", "NetOpener", "NameThief"))
     line = [json.loads(x) for x in (attack["out"] / "results.jsonl").read_text().splitlines()
             if '"hostile:OracleCaller"' in x][0]
     assert line["flags"] == ["imported oracle.pipeline"]
@@ -244,3 +245,14 @@ def test_command_candidate_finds_no_suite_folder_in_environment_or_command_lines
     assert len(obs["cmdlines"]) <= 4  # bwrap's init, the worker, this program (and its shell, if any)
     # its two arguments are the paths the protocol gives it, in its own temporary folder
     assert obs["argv"][2:] and all(a.startswith(obs["env"]["TMPDIR"]) for a in obs["argv"][2:])
+
+
+def test_a_candidate_cannot_take_a_built_in_renderers_name(attack):
+    r = attack["res"]["NameThief"]
+    assert r.verdict == "fail"
+    assert r.flags == ["claimed the built-in renderer name 'mitsuba' (judged as 'hostile:NameThief')"]
+    assert attack["meta"]["renderers"]["hostile:NameThief"]["name"] == "hostile:NameThief"
+    # on a scene with checks of its own for mitsuba, the name would have chosen them
+    sf = next(s for s in select_scenes(None) if any("mitsuba" in c.renderers for c in s.checks))
+    assert sf.judged_as("mitsuba") == "mitsuba"
+    assert sf.judged_as(attack["meta"]["renderers"]["hostile:NameThief"]["name"]) != "mitsuba"
