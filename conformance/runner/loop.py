@@ -225,7 +225,7 @@ def run(scenes: list[SceneFile], renderers: list[str], out: Path, jobs: int = 1,
     instead gets one task per (scene, renderer) pair, :func:`remote_pair`, which renders
     in a worker process of the executor's machine with the same timeout and crash
     isolation, judges there, and sends back the result and the frame (there, ``--resume``
-    keys pairs by scene content and spec).
+    keys pairs by scene content and spec, and pairs are not retried: a dask task is one render).
     """
     with locked(out):
         return _run_locked(scenes, renderers, out, jobs, timeout, progress_stream, resume, executor, retries,
