@@ -1,9 +1,11 @@
 """The harness's own cost in ``conformance run``: wall time minus the renders' time.
 
-    python tests/benchmarks/harness_overhead.py OUT RENDERERS [--jobs N] [RENDERERS ...]
+    python tests/benchmarks/harness_overhead.py OUT RENDERERS [--jobs N] [--again] [RENDERERS ...]
 
 runs ``conformance run --renderer RENDERERS --out OUT/<n> --jobs N`` once per renderer
-list given (goldens present, the report included), in turn, and prints a docs/BENCHMARKS.md
+list given (goldens present, the report included), in turn, into an empty folder
+(``--again``: then once more into the same folder, as a re-run into ``reports/latest``
+is, where the report redraws only what changed), and prints a docs/BENCHMARKS.md
 table: per run the wall time, the sum of the renders' ``time_s`` (results.jsonl: the
 time of ``render(scene)`` in the renderer's worker process), per renderer its pairs and
 render time, the overhead ``wall - sum`` and its ratio to the sum (the target: at most
@@ -28,9 +30,10 @@ def _conformance() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "conformance.cli"]
 
 
-def measure(out: Path, renderers: str, jobs: int) -> dict:
+def measure(out: Path, renderers: str, jobs: int, fresh: bool = True) -> dict:
     """One ``conformance run``: wall time, render times per renderer, run loop time, load."""
-    shutil.rmtree(out, ignore_errors=True)
+    if fresh:
+        shutil.rmtree(out, ignore_errors=True)
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
     p = subprocess.run([*_conformance(), "run", "--renderer", renderers, "--out", str(out), "--jobs", str(jobs)],
@@ -46,7 +49,7 @@ def measure(out: Path, renderers: str, jobs: int) -> dict:
         if r.get("time_s") is not None:
             per.setdefault(r["renderer"], []).append(float(r["time_s"]))
     loop = json.loads((out / "run.json").read_text()).get("total_time_s")
-    return {"renderers": renderers, "jobs": jobs, "wall": wall, "per": per, "loop": loop,
+    return {"renderers": renderers + ("" if fresh else " (again)"), "jobs": jobs, "wall": wall, "per": per, "loop": loop,
             "verdicts": verdicts, "load": (load0, os.getloadavg()[0])}
 
 
@@ -70,8 +73,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("out", type=Path)
     ap.add_argument("renderers", nargs="+", help="comma-separated renderer lists, one run each")
     ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--again", action="store_true", help="also re-run each into the same folder")
     a = ap.parse_args(argv)
-    runs = [measure(a.out / str(i), r, a.jobs) for i, r in enumerate(a.renderers)]
+    runs = []
+    for i, r in enumerate(a.renderers):
+        runs.append(measure(a.out / str(i), r, a.jobs))
+        if a.again:
+            runs.append(measure(a.out / str(i), r, a.jobs, fresh=False))
     print(table(runs), end="")
     return 0
 
