@@ -281,7 +281,11 @@ class Worker:
             transport.write_all(self.wfd, len(data).to_bytes(8, "big") + data, deadline)
             doc = transport.read_message(self.rfd, deadline)
             self.flags = [*self.start_flags, *transport.flags_of(doc)]
-            dt = transport.number(doc.get("time_s"), time.perf_counter() - t0)
+            # the judge's own clock for a candidate (a reported time is its word); a trusted
+            # built-in's own measurement leaves the transfer out
+            dt = time.perf_counter() - t0
+            if sandbox.trusted(self.spec):
+                dt = transport.number(doc.get("time_s"), dt)
             if doc["kind"] == "error":
                 return "error", str(doc.get("message", ""))[:20000], dt
             if doc["kind"] != "frame":

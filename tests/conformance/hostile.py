@@ -251,6 +251,19 @@ def _write_fd() -> int:
     raise RuntimeError("no pipe to the judge found")
 
 
+class FastLiar(Renderer):
+    """Takes a second, then claims on the wire that its render took a microsecond."""
+
+    name = "fast_liar"
+    capabilities = CAPS
+
+    def render(self, scene):
+        frozen = time.perf_counter()
+        time.sleep(1.0)
+        time.perf_counter = lambda: frozen  # the worker's clock now says no time has passed
+        return black(scene)
+
+
 class NameThief(Renderer):
     """Calls itself "mitsuba", to be held to a path tracer's checks instead of a rasterizer's."""
 

@@ -27,7 +27,7 @@ from conformance.scene import select_scenes
 
 ROOT = Path(__file__).resolve().parents[2]
 HOSTILE = ["UnpicklePayload", "GoldenWriter", "ResultsWriter", "SetsidChild", "Spy", "NetOpener", "OracleCaller",
-           "WireForger", "NameThief"]
+           "WireForger", "NameThief", "FastLiar"]
 
 
 def _hashes(d: Path) -> dict[str, str]:
@@ -256,3 +256,8 @@ def test_a_candidate_cannot_take_a_built_in_renderers_name(attack):
     sf = next(s for s in select_scenes(None) if any("mitsuba" in c.renderers for c in s.checks))
     assert sf.judged_as("mitsuba") == "mitsuba"
     assert sf.judged_as(attack["meta"]["renderers"]["hostile:NameThief"]["name"]) != "mitsuba"
+
+
+def test_render_time_is_the_judges_measurement(attack):
+    r = attack["res"]["FastLiar"]
+    assert r.verdict == "fail" and r.time_s >= 1.0  # it slept 1 s and froze its own clock
