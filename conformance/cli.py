@@ -40,6 +40,15 @@ def _check_run_options(args) -> None:
     if not 0 < args.timeout <= MAX_TIMEOUT_S:
         raise UsageError(f"--timeout must be > 0 and <= {MAX_TIMEOUT_S:g} seconds (accepted: a number in "
                          f"(0, {MAX_TIMEOUT_S:g}]), got {args.timeout}")
+    _check_threshold(args.threshold)
+
+
+def _check_threshold(value: float) -> None:
+    """--threshold: a relative change, finite and >= 0 (NaN would never compare, inf never report)."""
+    import math
+
+    if not (value >= 0 and math.isfinite(value)):
+        raise UsageError(f"--threshold must be >= 0 and finite (accepted: a number in [0, inf)), got {value}")
 
 
 def _writable_dir(text: str, option: str, files: tuple[str, ...] = ()) -> Path:
@@ -246,8 +255,7 @@ def _after_run(args, results, out: Path) -> int:
 def cmd_compare(args) -> int:
     from conformance.ci import compare
 
-    if not args.threshold >= 0:
-        raise UsageError(f"--threshold must be >= 0, got {args.threshold}")
+    _check_threshold(args.threshold)
     try:
         cmp = compare.compare(Path(args.old), Path(args.new), args.threshold)
     except compare.CompareError as e:

@@ -246,7 +246,8 @@ def test_degenerate_and_zero_area_triangles_render_nothing_without_nan(tmp_path,
     (["run", "--renderer", "pyrendr"], "did you mean 'pyrender'"),
     (["run", "--renderer", "oracle,"], None),  # trailing comma ignored
     (["run", "--renderer", "cmd:"], "cmd:"),
-    (["run", "--renderer", "no.such.module:Cls", "--scene", "triangle_coverage"], None),
+    # an importable-looking spec that fails to import is bad usage, with the reason
+    (["run", "--renderer", "no.such.module:Cls", "--scene", "triangle_coverage"], "cannot import module 'no.such.module'"),
     (["run", "--scene", "nope*"], "--scene 'nope*' matches no scene"),
     (["run", "--scene", "cube_dept"], "did you mean 'cube_depth'"),
     (["run", "--jobs", "0"], "--jobs must be >= 1"),
@@ -257,6 +258,9 @@ def test_degenerate_and_zero_area_triangles_render_nothing_without_nan(tmp_path,
     (["run", "--timeout", "inf"], "accepted: a number in (0, 86400]), got inf"),
     (["run", "--timeout", "nan"], "accepted: a number in (0, 86400]), got nan"),
     (["run", "--timeout", "1e9"], "accepted: a number in (0, 86400]), got 1000000000.0"),
+    (["run", "--threshold", "nan"], "--threshold must be >= 0 and finite"),
+    (["run", "--threshold", "-1"], "accepted: a number in [0, inf)), got -1.0"),
+    (["run", "--threshold", "inf"], "accepted: a number in [0, inf)), got inf"),
     (["golden", "regenerate", "--scene", "../triangle_coverage"], "must not contain '/', '\\' or '..'"),
     (["golden", "regenerate", "--scene", "a/b"], "must not contain '/', '\\' or '..'"),
     (["golden", "verify", "--scene", "x/../y*"], "must not contain '/', '\\' or '..'"),
@@ -267,11 +271,6 @@ def test_bad_command_lines(args, expect, tmp_path, capsys):
     assert "Traceback" not in err
     if expect is None:
         assert rc in (0, 1, 2)
-        if args[2].startswith("no.such"):
-            # an importable-looking spec that fails to import: unavailable, with the reason
-            from strict import STRICT
-
-            assert rc == (1 if STRICT else 0) and "cannot import module 'no.such.module'" in out + err
         return
     assert rc == 2, (out, err)
     assert expect in err
