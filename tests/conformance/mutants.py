@@ -217,6 +217,24 @@ class DepthGreater(VariantMutant):
     variant = {"depth.test": "greater"}
 
 
+class DepthUnorm16(VariantMutant):
+    """A 16-bit depth buffer: window depths closer than 1/65535 tie (z-fighting)."""
+
+    bug = "16-bit depth buffer"
+    stage = "depth"
+    catches = ("z_fighting_near_far",)
+    variant = {"depth.format": "unorm16"}
+
+
+class DepthAtPixelCenter(VariantMutant):
+    """Under MSAA, depth evaluated once at the pixel center for every sample."""
+
+    bug = "MSAA depth at the pixel center instead of per sample"
+    stage = "depth"
+    catches = ("zbuffer_interpenetrating_msaa4",)
+    variant = {"depth.msaa_position": "pixel_center"}
+
+
 # ------------------------------------------------------------------------- interpolation
 class AffineInterpolation(VariantMutant):
     """Attributes interpolated affinely in screen space instead of perspective-correctly
@@ -227,6 +245,24 @@ class AffineInterpolation(VariantMutant):
     stage = "interpolation"
     catches = ('perspective_correct_colors', 'texture_perspective_correct')
     variant = {"interpolation.perspective": "affine"}
+
+
+class PerspectiveByW(VariantMutant):
+    """Perspective correction with w instead of 1/w: weights l_i w_i / sum(l_j w_j)."""
+
+    bug = "perspective correction by w instead of 1/w"
+    stage = "interpolation"
+    catches = ('perspective_correct_colors',)
+    variant = {"interpolation.perspective": "divide_by_w"}
+
+
+class PermutedBarycentrics(VariantMutant):
+    """Barycentric weights applied to the wrong vertices (cycled by one)."""
+
+    bug = "barycentric weights cycled between the vertices"
+    stage = "interpolation"
+    catches = ('barycentric_colors',)
+    variant = {"interpolation.perspective": "permuted"}
 
 
 # ------------------------------------------------------------------------------- shading
@@ -265,6 +301,24 @@ class NoSpecularGate(VariantMutant):
     stage = "shading"
     catches = ('blinn_phong_specular_gate',)
     variant = {"shading.gate": "off"}
+
+
+class UnnormalizedHalfVector(VariantMutant):
+    """The half vector not normalized: (n . (v + l))^p."""
+
+    bug = "unnormalized half vector"
+    stage = "shading"
+    catches = ('sphere_blinn_phong',)
+    variant = {"shading.specular": "unnormalized_half"}
+
+
+class UnclampedLambert(VariantMutant):
+    """The Lambert term n . l not clamped at 0: lights darken surfaces facing away."""
+
+    bug = "unclamped Lambert term"
+    stage = "shading"
+    catches = ('sphere_blinn_phong',)
+    variant = {"shading.diffuse": "unclamped"}
 
 
 # ------------------------------------------------------------------------------- texture
@@ -315,6 +369,34 @@ class ClampWrap(VariantMutant):
     variant = {"texturing.wrap": "clamp_to_edge"}
 
 
+class MipDecimation(VariantMutant):
+    """The mip pyramid built by decimation instead of a box filter."""
+
+    bug = "mip pyramid by decimation"
+    stage = "texture"
+    catches = ('texture_minification_trilinear',)
+    variant = {"texturing.pyramid": "decimation"}
+
+
+# --------------------------------------------------------------------------- environment
+class MirroredCubeFace(VariantMutant):
+    """The cube map's +x face mirrored left to right."""
+
+    bug = "a mirrored cube-map face"
+    stage = "environment"
+    catches = ('envmap_cube_reflection',)
+    variant = {"environment.cube": "mirrored_face"}
+
+
+class LatlongAzimuthShift(VariantMutant):
+    """The lat-long map's azimuth origin moved by 90 degrees."""
+
+    bug = "lat-long azimuth origin shifted"
+    stage = "environment"
+    catches = ('envmap_latlong',)
+    variant = {"environment.latlong": "azimuth_shift"}
+
+
 # -------------------------------------------------------------------------------- shadow
 class ShadowNoBias(VariantMutant):
     """Shadow-map comparison without the depth bias (constant and slope both 0): acne."""
@@ -325,14 +407,45 @@ class ShadowNoBias(VariantMutant):
     variant = {"shadows.bias": "none"}
 
 
+class ShadowRayNoOffset(VariantMutant):
+    """Shadow rays start on the surface (no offset): they hit their own triangle."""
+
+    bug = "shadow rays without the self-intersection offset"
+    stage = "shadow"
+    catches = ('shadow_directional_exact',)
+    variant = {"shadows.ray_offset": "none"}
+
+
+# -------------------------------------------------------------------------------- output
+class SrgbOutput(VariantMutant):
+    """The frame sRGB-encoded instead of linear."""
+
+    bug = "sRGB-encoded output"
+    stage = "output"
+    catches = ('sphere_blinn_phong',)
+    variant = {"output.encoding": "srgb"}
+
+
+class Unorm8Output(VariantMutant):
+    """The frame quantized to 8 bits."""
+
+    bug = "8-bit output"
+    stage = "output"
+    catches = ('sphere_blinn_phong',)
+    variant = {"output.quantize": "unorm8"}
+
+
 #: Every mutant, in pipeline order (Clean, the control, is not one).
 MUTANTS: tuple[type[Mutant], ...] = (
     PixelCorner, NoTopLeftRule, MsaaAtCenter,
     RodriguesSign, ViewRotationTransposed, SdfUnionMax, NoNearClip,
-    DepthGreater, AffineInterpolation,
-    PhongReflection, NoFalloff, FlatNormals, NoSpecularGate,
-    LodBiasPlusOne, NoMipmaps, TextureVFlip, NearestMagnification, ClampWrap,
-    ShadowNoBias,
+    DepthGreater, DepthUnorm16, DepthAtPixelCenter,
+    AffineInterpolation, PerspectiveByW, PermutedBarycentrics,
+    PhongReflection, NoFalloff, FlatNormals, NoSpecularGate, UnnormalizedHalfVector, UnclampedLambert,
+    LodBiasPlusOne, NoMipmaps, TextureVFlip, NearestMagnification, ClampWrap, MipDecimation,
+    MirroredCubeFace, LatlongAzimuthShift,
+    ShadowNoBias, ShadowRayNoOffset,
+    SrgbOutput, Unorm8Output,
 )
 
 

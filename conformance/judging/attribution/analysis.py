@@ -193,6 +193,8 @@ class _Analysis:
                   {"raster.fill_rule": "top_right"}),
                  ("coverage", "fill_rule_bottom_left", "the bottom-left fill rule (a y axis the other way)",
                   {"raster.fill_rule": "bottom_left"})]
+        cands += [("depth", f"depth_{f}", f"a {f} depth buffer (depths closer than its step tie)",
+                   {"depth.format": f}) for f in ("unorm16", "unorm24")]
         if self.kind == "msaa" and self.n_samples > 1:
             cands += [("coverage", "samples_mirrored", "the sample pattern mirrored vertically (y down instead of up)",
                        {"raster.sample_positions": "mirrored"}),
