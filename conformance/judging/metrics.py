@@ -240,6 +240,36 @@ def _radial_mean(power: NDArray) -> tuple[NDArray, NDArray]:
     return (np.arange(nb) * step)[sel], tot[sel] / cnt[sel]
 
 
+def tukey(n: int, alpha: float) -> NDArray[np.float64]:
+    """The symmetric Tukey (tapered cosine) window of ``n`` points, in closed form.
+
+    With ``m = n - 1`` and ``k = floor(alpha m / 2)``:
+    ``w[i] = (1 + cos(pi (2 i / (alpha m) - 1))) / 2`` for ``i <= k``, 1 in the middle, and
+    ``w[i] = (1 + cos(pi (2 i / (alpha m) - 2 / alpha + 1))) / 2`` for ``i >= n - 1 - k``
+    (Harris, "On the use of windows for harmonic analysis with the discrete Fourier
+    transform", Proc. IEEE 66(1), 1978, section 5.6); ``n <= 1`` or ``alpha <= 0`` give
+    ones, ``alpha >= 1`` the Hann window. The same operations in the same order as
+    ``scipy.signal.windows.tukey(n, alpha)``, so equal to it bit for bit (tested), without
+    importing scipy.signal (about 0.8 s of CPU per process).
+    """
+    if int(n) != n or n < 0:
+        raise ValueError(f"tukey: window length must be a non-negative integer, got {n!r}")
+    if n <= 1 or alpha <= 0:
+        return np.ones(n, dtype=np.float64)
+    if alpha >= 1.0:
+        fac = np.linspace(-np.pi, np.pi, n)  # the Hann window as scipy's general cosine
+        w = np.zeros(n)
+        for k, a in enumerate((0.5, 0.5)):
+            w += a * np.cos(k * fac)
+        return w
+    i = np.arange(0, n, dtype=np.float64)
+    width = int(np.floor(alpha * (n - 1) / 2.0))
+    n1, n2, n3 = i[0:width + 1], i[width + 1:n - width - 1], i[n - width - 1:]
+    w1 = 0.5 * (1 + np.cos(np.pi * (-1 + 2.0 * n1 / alpha / (n - 1))))
+    w3 = 0.5 * (1 + np.cos(np.pi * (-2.0 / alpha + 1 + 2.0 * n3 / alpha / (n - 1))))
+    return np.concatenate((w1, np.ones(n2.shape), w3))
+
+
 def aliasing_energy(test: NDArray, ref: NDArray, ref_mtf=None) -> AliasingResult:
     """Blur-compensated aliasing energy AE of ``test`` against a well-filtered ``ref``.
 
@@ -262,7 +292,6 @@ def aliasing_energy(test: NDArray, ref: NDArray, ref_mtf=None) -> AliasingResult
     :func:`aliasing_floor` of the same reference.
     """
     from scipy.ndimage import uniform_filter
-    from scipy.signal.windows import tukey
 
     t, r = _spectral_pair(test, ref, "aliasing_energy")
     n0, n1 = t.shape

@@ -165,6 +165,24 @@ def test_luminance_rec709():
 # ---------------------------------------------------------------------------------- MTFs
 
 
+@pytest.mark.parametrize("alpha", [0.0, 0.1, 0.25, 0.5, 0.999, 1.0, 1.5])
+def test_tukey_window_equals_scipy_bit_for_bit(alpha):
+    """The closed-form Tukey window is scipy.signal.windows.tukey (an independent
+    implementation) to the last bit, at every length the judge meets and the edge cases
+    (0, 1, 2 points; alpha 0 = box, >= 1 = Hann); and its defining values hold."""
+    from scipy.signal.windows import tukey as scipy_tukey
+
+    for n in (0, 1, 2, 3, 4, 5, 7, 8, 63, 64, 96, 120, 127, 128, 160, 255, 256, 512):
+        ours, ref = M.tukey(n, alpha), scipy_tukey(n, alpha)
+        assert ours.dtype == ref.dtype and ours.shape == ref.shape, (n, alpha)
+        assert np.array_equal(ours, ref), (n, alpha)
+    w = M.tukey(129, 0.25)  # taper of 16 samples each side: 0 at the ends, 1/2 halfway
+    assert w[0] == 0.0 and w[-1] == pytest.approx(0.0, abs=1e-15)
+    assert w[8] == pytest.approx(0.5) and np.all(w[16:113] == 1.0)
+    with pytest.raises(ValueError, match="non-negative integer"):
+        M.tukey(-1, 0.25)
+
+
 def test_filter_mtfs_are_fourier_transforms_of_their_kernels():
     f = np.array([0.0, 0.1, 0.25, 0.5, 0.75, 1.0])
     x = np.linspace(-8, 8, 160001)
