@@ -281,3 +281,19 @@ def test_a_command_on_a_path_under_the_home_runs_and_the_rest_of_the_home_stays_
     res, meta = runner.run(select_scenes(["triangle_coverage"]), ["cmd:mytool"], tmp_path / "out", timeout=60)
     assert meta["renderers"]["cmd:mytool"]["info"]["sandbox"] == "bwrap"
     assert res[0].verdict == "pass", res[0].message  # found through PATH, and it never saw the secret
+
+
+@pytest.mark.parametrize("spec", ["candidates:Good", "mini", f"cmd:{PY} {ROOT}/examples/mini_raster/cmd_render.py"])
+def test_every_kind_of_candidate_renders_in_the_sandbox(spec):
+    """A Python class, an installed entry point and a command: each in bwrap, each renders."""
+    sf = load_scene("triangle_coverage")
+    w = runner.Worker(spec)
+    w.start()
+    try:
+        assert w.available, w.reason
+        assert w.sandbox == w.info["sandbox"] == "bwrap"
+        kind, frame, _ = w.render(sf.scene, 60)
+        assert kind == "frame", frame
+        assert frame.color.shape == (sf.scene.height, sf.scene.width, 3) and frame.color.max() > 0
+    finally:
+        w.stop()
