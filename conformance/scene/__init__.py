@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from conformance.scene import budgets, files, textures, validate
+from conformance.scene import budgets, cache, files, textures, validate
 from oracle import primitives
 from oracle import scene as osc
 from oracle.limits import RADIANCE_MAX, FieldError
@@ -437,7 +437,8 @@ def _implicit_mesh(m: dict[str, Any], v: _Validator, path: str):
                      f"expected [[xmin, ymin, zmin], [xmax, ymax, zmax]] with min < max, within +-1e12, "
                      f"got {m['bounds']}")
     try:
-        pos, idx, normals = marching_cubes(field_fn, b, m["resolution"])
+        pos, idx, normals = cache.cached_mesh((m["implicit"], b, np.broadcast_to(m["resolution"], 3)),
+                                              lambda: marching_cubes(field_fn, b, m["resolution"]))
     except (ValueError, RuntimeError) as e:
         raise v.fail(f"{path}.implicit", f"no surface inside bounds ({e})") from None
     return pos, idx.astype(np.int64), normals

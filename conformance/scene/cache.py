@@ -1,16 +1,18 @@
-"""A cache for generated texture images: each content computed once.
+"""A cache for generated texture images and marching-cubes meshes: each content computed once.
 
 An image is keyed by a SHA-256 of what determines it: the generator's name, its
-parameters, the NumPy version and the source of the modules that compute it
-(conformance/scene/textures.py and the oracle modules it calls), so editing a generator
-never serves a stale image. Images are kept in memory for the process and, for the
-generators named in ``DISK_KINDS`` (those that cost more than a file read), on disk as
-``<key>.npz`` under ``$XDG_CACHE_HOME/gfx-oracle/textures`` (``~/.cache/gfx-oracle/
-textures`` when XDG_CACHE_HOME is unset or not absolute, as the XDG Base Directory
-specification says). ``GFX_ORACLE_DISK_CACHE=0`` (or ``off``, ``no``, ``false``) switches
-the disk off. A file that cannot be read, or whose stored digest of the image does not
-match, is ignored and the image recomputed and written again; a cache folder that
-cannot be written is skipped silently (the cache only saves time).
+parameters, the NumPy and scikit-image versions and the source of the modules that
+compute it (conformance/scene/textures.py, conformance/scene/implicit_expr.py and the
+oracle modules they call), so editing a generator never serves a stale image. A mesh
+(:func:`cached_mesh`) is stored as one float64 array (:func:`pack_mesh`). Images are
+kept in memory for the process and, for the generators named in ``DISK_KINDS`` (those
+that cost more than a file read), on disk as ``<key>.npz`` under
+``$XDG_CACHE_HOME/gfx-oracle/textures`` (``~/.cache/gfx-oracle/textures`` when
+XDG_CACHE_HOME is unset or not absolute, as the XDG Base Directory specification says).
+``GFX_ORACLE_DISK_CACHE=0`` (or ``off``, ``no``, ``false``) switches the disk off. A file
+that cannot be read, or whose stored digest of the image does not match, is ignored and
+the image recomputed and written again; a cache folder that cannot be written is
+skipped silently (the cache only saves time).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 #: Generators whose images are also cached on disk (seconds to compute, not milliseconds).
-DISK_KINDS = frozenset({"ao_bumps", "sphere_map"})
+DISK_KINDS = frozenset({"ao_bumps", "sphere_map", "marching_cubes"})
 #: The environment variable that switches the disk cache off.
 OFF_SWITCH = "GFX_ORACLE_DISK_CACHE"
 _MEMORY_ITEMS = 32
@@ -38,12 +40,19 @@ def _code() -> str:
     """Digest of the generators' source: textures.py and the oracle modules it uses."""
     global _code_digest
     if _code_digest is None:
+        from importlib.metadata import PackageNotFoundError, version
+
         import oracle
 
         here = Path(__file__).resolve().parent
         root = Path(oracle.__file__).resolve().parent
-        h = hashlib.sha256(np.__version__.encode())
-        for p in (here / "textures.py", root / "surface.py", root / "envmap.py", root / "texture.py"):
+        try:
+            skimage_version = version("scikit-image")  # marching cubes' implementation
+        except PackageNotFoundError:
+            skimage_version = "none"
+        h = hashlib.sha256(f"{np.__version__} {skimage_version}".encode())
+        for p in (here / "textures.py", here / "implicit_expr.py", root / "surface.py", root / "envmap.py",
+                  root / "texture.py", root / "implicit.py"):
             h.update(p.read_bytes())
         _code_digest = h.hexdigest()
     return _code_digest
@@ -112,6 +121,35 @@ def cached(kind: str, params: tuple, compute: Callable[[], NDArray[np.float64]])
             _memory.popitem(last=False)
     _memory.move_to_end(k)
     return img.copy()
+
+
+Mesh = tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]
+
+
+def pack_mesh(pos: NDArray, idx: NDArray, normals: NDArray) -> NDArray[np.float64]:
+    """``[V, F, pos (V x 3), idx (F x 3), normals (V x 3)]`` flattened into one float64
+    array (indices below 2^53 are exact in float64)."""
+    idx = np.asarray(idx, dtype=np.int64)
+    if idx.size and (idx.min() < 0 or idx.max() >= 2**53):
+        raise ValueError("pack_mesh: face indices must lie in [0, 2^53)")
+    pos, normals = np.asarray(pos, np.float64), np.asarray(normals, np.float64)
+    return np.concatenate([[pos.shape[0], idx.shape[0]], pos.ravel(), idx.ravel().astype(np.float64),
+                           normals.ravel()])
+
+
+def unpack_mesh(flat: NDArray[np.float64]) -> Mesh:
+    """The inverse of :func:`pack_mesh`: ``(pos (V, 3), idx (F, 3) int64, normals (V, 3))``."""
+    nv, nf = int(flat[0]), int(flat[1])
+    a, b = 2 + 3 * nv, 2 + 3 * nv + 3 * nf
+    if flat.shape != (b + 3 * nv,):
+        raise ValueError("unpack_mesh: the array's length does not match its header")
+    return flat[2:a].reshape(nv, 3), flat[a:b].astype(np.int64).reshape(nf, 3), flat[b:].reshape(nv, 3)
+
+
+def cached_mesh(params: tuple, compute: Callable[[], Mesh]) -> Mesh:
+    """``compute()``'s marching-cubes mesh ``(pos, idx, normals)`` for ``params`` (the
+    expression text, bounds and resolution), from the cache when present, on disk too."""
+    return unpack_mesh(cached("marching_cubes", params, lambda: pack_mesh(*compute())))
 
 
 def clear_memory() -> None:

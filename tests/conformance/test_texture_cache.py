@@ -114,3 +114,48 @@ def test_procedural_textures_through_the_cache_are_the_generators_images(disk):
     assert textures.environment("sky_latlong", 8)[0] == "latlong"
     np.testing.assert_array_equal(textures.procedural("checker", 8, 8, 2, [0, 0, 0], [1, 1, 1]),
                                   textures.checker(8, 8, 2, [0, 0, 0], [1, 1, 1]))
+
+
+def test_pack_mesh_round_trips_exactly():
+    rng = np.random.default_rng(3)
+    pos, normals = rng.normal(size=(7, 3)) * 1e6, rng.normal(size=(7, 3))
+    idx = rng.integers(0, 7, size=(5, 3))
+    p, i, n = cache.unpack_mesh(cache.pack_mesh(pos, idx, normals))
+    assert i.dtype == np.int64
+    for a, b in ((p, pos), (i, idx), (n, normals)):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="length"):
+        cache.unpack_mesh(cache.pack_mesh(pos, idx, normals)[:-1])
+    with pytest.raises(ValueError, match="indices"):
+        cache.pack_mesh(pos, -idx - 1, normals)
+
+
+def test_implicit_scene_meshes_from_disk_are_marching_cubes_own(disk, monkeypatch):
+    """A scene's marching-cubes mesh is computed once, then read from disk in a new
+    process (memory cleared) without meshing again, and equals skimage's mesh exactly."""
+    import oracle.implicit as imp
+    from conformance.scene import load_scene
+
+    calls = []
+    real = imp.marching_cubes
+
+    def counting(*a, **k):
+        calls.append(1)
+        return real(*a, **k)
+
+    monkeypatch.setattr(imp, "marching_cubes", counting)
+    first = load_scene("implicit_torus").scene.meshes[0]
+    cache.clear_memory()
+    again = load_scene("implicit_torus").scene.meshes[0]
+    assert len(calls) == 1 and len(list(disk.glob("*.npz"))) == 1
+    import tomllib
+
+    from conformance.scene.implicit_expr import parse
+
+    spec = tomllib.loads(load_scene("implicit_torus").path.read_text())
+    (m,) = (x for x in spec["meshes"] if x.get("primitive") == "implicit")
+    pos, idx, normals = real(parse(m["implicit"]), np.array(m["bounds"], dtype=np.float64), m["resolution"])
+    for mesh in (first, again):
+        np.testing.assert_array_equal(mesh.positions, pos)
+        np.testing.assert_array_equal(mesh.indices, idx)
+        np.testing.assert_array_equal(mesh.normals, normals)
