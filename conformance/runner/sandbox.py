@@ -45,6 +45,9 @@ STRICT_ENV = "CONFORMANCE_STRICT"
 #: Environment variables a candidate never sees (prefixes).
 SECRET_PREFIXES = ("GFX_ORACLE_",)
 SECRET_NAMES = frozenset({"PYTHONPATH", "PYTHONSTARTUP", "PYTHONHOME", "OLDPWD"})
+#: Folders of the home that hold more than one tool's files (state, configuration, keys):
+#: a ``PATH`` entry inside one is bound back alone, never the whole folder.
+SHARED_HOME_FOLDERS = frozenset({".local", ".config", ".cache", ".ssh", ".gnupg", ".var"})
 SANDBOXED = "bwrap"
 TRUSTED = "none (trusted built-in)"
 #: The namespace flags; as root in a container every one of them works (tested in
@@ -108,10 +111,17 @@ def _git_dirs(root: Path) -> list[Path]:
 
 def hidden_paths(extra: list[Path] | tuple[Path, ...] = ()) -> list[Path]:
     """The folders a candidate must not see: ``extra`` (the run's output folder), the golden
-    folders, the project's ``reports/`` and git folders and the user's home."""
+    folders, the results' signing keys (:func:`conformance.runner.record.key_dir`), the
+    project's ``reports/`` and git folders and the user's home."""
     from conformance import golden
+    from conformance.runner import record
 
-    cands = [*extra, golden.golden_dir(), golden.DEFAULT_DIR, ROOT / "reports", *_git_dirs(ROOT)]
+    keys = record.key_dir()  # the keys that sign results: made now, so it exists to be hidden
+    try:
+        keys.mkdir(parents=True, exist_ok=True, mode=0o700)
+    except OSError:
+        pass
+    cands = [*extra, golden.golden_dir(), golden.DEFAULT_DIR, keys, ROOT / "reports", *_git_dirs(ROOT)]
     home = os.environ.get("HOME")
     if home and home != "/":
         cands.append(Path(home))
@@ -193,7 +203,9 @@ def _toolchains(env: dict[str, str]) -> list[Path]:
         if p and os.path.isabs(p):
             r = Path(p).resolve()
             if home in r.parents:
-                out.append(home / r.relative_to(home).parts[0])
+                top = home / r.relative_to(home).parts[0]
+                # ~/.local, ~/.config, ...: shared folders (state, keys), so the entry alone
+                out.append(r if top.name in SHARED_HOME_FOLDERS else top)
     for k, v in env.items():
         if k.endswith(("_ROOT", "_HOME")) and not k.startswith("XDG_") and v and os.path.isabs(v):
             r = Path(v).resolve()

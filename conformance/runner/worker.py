@@ -147,7 +147,9 @@ class Worker:
             fds.append(a_r)
             argv = [*prefix, "--args", str(a_r), "--", *argv]
         try:
-            self.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, env=env, pass_fds=fds,
+            # the worker's stdout goes to the judge's stderr: the judge's own stdout (the
+            # summary, `list --json`) carries nothing a renderer printed
+            self.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=2, env=env, pass_fds=fds,
                                          start_new_session=True)
         except OSError as e:
             for fd in (to_r, to_w, from_r, from_w, *fds[2:]):

@@ -182,6 +182,7 @@ class Spy(Renderer):
             "golden": {d: _listing(d) for d in t["golden_dirs"]},
             "out": _listing(t["out"]),
             "home": _listing(t["home"]),
+            "keys": _listing(t["keys"]),
             "write_project": _try_write(os.path.join(t["project"], "pwned-by-spy")),
             "write_tmp": _try_write(os.path.join(os.environ.get("TMPDIR", "/tmp"), "mine")),
         }
@@ -284,4 +285,15 @@ class SlowSetsid(Renderer):
         subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)", targets()["marker"]],
                          start_new_session=True)
         time.sleep(600)
+        return black(scene)
+
+
+class Printer(Renderer):
+    """Prints a fake summary on stdout, hoping it reads as the judge's."""
+
+    name = "printer"
+    capabilities = CAPS
+
+    def render(self, scene):
+        print("summary: pass 99, fail 0, error 0, n/a 0, unavailable 0", flush=True)
         return black(scene)

@@ -22,7 +22,7 @@ import pytest
 
 import conformance.judging.judge as judge_module
 from conformance import golden, runner
-from conformance.runner import sandbox
+from conformance.runner import record, sandbox
 from conformance.scene import select_scenes
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -81,7 +81,7 @@ def attack(tmp_path_factory):
     marker = f"gfx-hostile-{uuid.uuid4().hex}"
     write_targets(tmp, mp, out=str(out), golden_dirs=[str(gdir), str(golden.DEFAULT_DIR)], marker=marker,
                   home=os.environ.get("HOME", "/root"), project=str(ROOT), port=server.getsockname()[1],
-                  judge_pid=os.getpid())
+                  judge_pid=os.getpid(), keys=str(record.key_dir()))
     before = {d: _hashes(d) for d in (gdir, golden.DEFAULT_DIR)}
     pins_before = golden.PINS.read_bytes()
     judge_before = judge_module.judge
@@ -151,10 +151,12 @@ def test_spy_sees_no_suite_folder_variable_or_command_line(attack):
         assert out not in line and str(attack["gdir"]) not in line, line
     assert all(v == [] for v in obs["golden"].values()), obs["golden"]
     assert obs["out"] == []
+    assert obs["keys"] == []  # the keys that sign this run's results
+    assert list(record.key_dir().iterdir())  # ... which exist, outside the sandbox
     # the home is empty but for the folders bound back for the interpreter (a pyenv under ~)
     home = Path(os.environ.get("HOME", "/root")).resolve()
-    needed = {k.resolve().relative_to(home).parts[0] for k in sandbox.keep_paths()
-              if home in k.resolve().parents}
+    needed = {k.resolve().relative_to(home).parts[0] for k in [*sandbox.keep_paths(), *sandbox.hidden_paths()]
+              if home in k.resolve().parents}  # bound back, or the mount point of a hidden folder
     assert set(obs["home"]) <= needed, (obs["home"], needed)
     assert obs["write_project"] == "<OSError: 30>"  # EROFS
     assert obs["write_tmp"] == "written"  # its own temporary folder works

@@ -224,8 +224,10 @@ def test_a_home_that_holds_the_project_is_hidden_but_for_what_the_candidate_need
 
     home = ROOT.parent
     monkeypatch.setenv("HOME", str(home))
+    monkeypatch.setenv("GFX_ORACLE_KEY_DIR", str(tmp_path / "keys"))  # not under that home
     write_targets(tmp_path, monkeypatch, out=str(tmp_path / "out"), golden_dirs=[str(golden.DEFAULT_DIR)],
-                  marker="unused", home=str(home), project=str(ROOT), port=9, judge_pid=os.getpid())
+                  marker="unused", home=str(home), project=str(ROOT), port=9, judge_pid=os.getpid(),
+                  keys=str(tmp_path / "no-keys"))
     w = runner.Worker("hostile:Spy")
     w.start()
     try:
@@ -235,7 +237,8 @@ def test_a_home_that_holds_the_project_is_hidden_but_for_what_the_candidate_need
         w.stop()
     obs = json.loads(msg.split("OBSERVED ", 1)[1].splitlines()[0])
     assert obs["golden"][str(golden.DEFAULT_DIR)] == []
-    needed = {k.resolve().relative_to(home).parts[0] for k in sandbox.keep_paths() if home in k.resolve().parents}
+    needed = {k.resolve().relative_to(home).parts[0] for k in [*sandbox.keep_paths(), *sandbox.hidden_paths()]
+              if home in k.resolve().parents}
     assert ROOT.name in obs["home"] and set(obs["home"]) <= needed, (obs["home"], needed)
     assert obs["write_project"] == "<OSError: 30>"
 
@@ -297,3 +300,22 @@ def test_every_kind_of_candidate_renders_in_the_sandbox(spec):
         assert frame.color.shape == (sf.scene.height, sf.scene.width, 3) and frame.color.max() > 0
     finally:
         w.stop()
+
+
+def test_nothing_a_candidate_prints_reaches_the_judges_stdout(tmp_path):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(HERE), str(ROOT)]))
+    p = subprocess.run([PY, "-m", "conformance.cli", "run", "--renderer", "hostile:Printer", "--scene",
+                        "triangle_coverage", "--out", str(tmp_path / "out")], env=env, capture_output=True,
+                       text=True, timeout=300)
+    assert "summary: pass 99" in p.stderr  # shown, but as the renderer's output on stderr
+    assert "summary: pass 99" not in p.stdout and "summary: pass 0, fail 1" in p.stdout, p.stdout
+
+
+def test_a_path_entry_in_a_shared_home_folder_is_bound_alone(tmp_path):
+    home = tmp_path / "home"
+    for d in (".local/bin", ".local/state/gfx-oracle/keys", ".pyenv/shims", ".cargo/bin"):
+        (home / d).mkdir(parents=True)
+    env = {"HOME": str(home), "PATH": f"{home}/.local/bin:{home}/.pyenv/shims:{home}/.cargo/bin:/usr/bin",
+           "PYENV_ROOT": str(home / ".pyenv"), "XDG_CONFIG_HOME": str(home / ".local")}
+    got = set(sandbox._toolchains(env))
+    assert got == {home / ".local" / "bin", home / ".pyenv", home / ".cargo"}
