@@ -11,6 +11,7 @@ import pytest
 
 from conformance import cli, runner
 from conformance.judging.judge import reference
+from conformance.ci import select
 from conformance.runner import limits
 from conformance.scene import load_scene
 
@@ -53,13 +54,13 @@ def test_a_live_reference_past_the_time_limit_is_an_error(tmp_path, monkeypatch)
 
 
 def test_scene_loading_past_the_limits_exits_2_with_a_message(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(cli, "select_scenes", lambda names: time.sleep(10))
+    monkeypatch.setattr(select, "choose", lambda *args: time.sleep(10))
     t0 = time.monotonic()
     code = cli.main(["run", "--scene", "triangle_coverage", "--timeout", "0.5", "--out", str(tmp_path / "o")])
     assert code == 2 and time.monotonic() - t0 < 5
     assert "loading the scenes took longer than 0.5 s" in capsys.readouterr().err
     monkeypatch.setattr(runner.worker, "MEMORY_LIMIT", 2**28)
-    monkeypatch.setattr(cli, "select_scenes", lambda names: np.ones(2**30, dtype=np.uint8))
+    monkeypatch.setattr(select, "choose", lambda *args: np.ones(2**30, dtype=np.uint8))
     code = cli.main(["run", "--scene", "triangle_coverage", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
     assert code == 2 and "loading the scenes needs more than 0.25 GiB" in err and "Traceback" not in err

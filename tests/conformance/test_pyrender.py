@@ -1169,7 +1169,7 @@ def test_shadow_maps_beyond_the_gl_texture_limit_are_a_value_error(pyr, avail, m
     limit = min(_gl_int("GL_MAX_TEXTURE_SIZE")[0], _gl_int("GL_MAX_RENDERBUFFER_SIZE")[0])
     n = limit // 8192 + 1
     require(n <= prs.MAX_SHADOW_MAPS, f"GL_MAX_TEXTURE_SIZE {limit} holds {prs.MAX_SHADOW_MAPS} 8192^2 maps")
-    light = SpotLight([0.0, 3.0, 0.0], [0.0, 0.0, 0.0], [1.0] * 3, shadow=Shadow(size=8192))
+    light = SpotLight([0.0, 3.0, 0.5], [0.0, 0.0, 0.0], [1.0] * 3, shadow=Shadow(size=8192))
     sc = dataclasses.replace(_strip_scene(8, 8, "point"), lights=(light,) * n)
     with monkeypatch.context() as m:
         _forbid_allocation(m)
@@ -1205,7 +1205,7 @@ def test_check_sizes_against_each_gl_limit():
     check(_strip_scene(8, 8, "point"), max_renderbuffer_size=8)
     with pytest.raises(ValueError, match="GL_MAX_RENDERBUFFER_SIZE 8"):
         check(_strip_scene(8, 9, "point"), max_renderbuffer_size=8)
-    spot = SpotLight([0.0, 3.0, 0.0], [0.0, 0.0, 0.0], [1.0] * 3, shadow=Shadow(size=40))
+    spot = SpotLight([0.0, 3.0, 0.5], [0.0, 0.0, 0.0], [1.0] * 3, shadow=Shadow(size=40))
     check(dataclasses.replace(_strip_scene(8, 8, "point"), lights=(spot,)))
     big = dataclasses.replace(spot, shadow=Shadow(size=41))
     with pytest.raises(ValueError, match="shadow.size 41 is beyond this GL's GL_MAX_VIEWPORT_DIMS"):

@@ -73,3 +73,21 @@ def test_opposite_view_and_light_has_no_half_vector():
     assert np.all(L == 0)
     with pytest.raises(ValueError):
         S.half_vector([0, 0, 1.0], [0, 0, -1.0])
+
+
+def test_transform_normals_is_scale_free_and_follows_the_inverse_transpose():
+    """A uniform scale leaves normal directions unchanged at any magnitude (1e-101 makes
+    the inverse overflow, 1e13 makes its entries tiny); a non-uniform scale diag(a, b, c)
+    carries n by diag(1/a, 1/b, 1/c) (OpenGL 2.1 section 2.12.1), closed form below."""
+    from oracle.shading import normal_matrix_robust, transform_normals
+
+    n = np.array([[1.0, 2.0, 2.0]]) / 3.0
+    for s in (1e-101, 1e-5, 1.0, 1e13):
+        m = np.diag([s, s, s, 1.0])
+        np.testing.assert_allclose(transform_normals(n, m), n, atol=1e-15)
+        assert np.isfinite(normal_matrix_robust(m)).all()
+    m = np.diag([2.0, 1.0, 4.0, 1.0])
+    want = np.array([1.0 / 2.0, 2.0, 2.0 / 4.0])
+    np.testing.assert_allclose(transform_normals(n, m)[0], want / np.linalg.norm(want), atol=1e-15)
+    with pytest.raises(ValueError):
+        normal_matrix_robust(np.diag([0.0, 1.0, 1.0, 1.0]))  # a collapsed axis
