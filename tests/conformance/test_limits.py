@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from conformance import cli, runner
-from conformance.judging.judge import reference
 from conformance.ci import select
+from conformance.judging.judge import reference
 from conformance.runner import limits
 from conformance.scene import load_scene
 
