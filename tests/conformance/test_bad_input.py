@@ -244,7 +244,7 @@ def test_degenerate_and_zero_area_triangles_render_nothing_without_nan(tmp_path,
 @pytest.mark.parametrize("args, expect", [
     (["run", "--renderer", "nosuch"], "unknown renderer 'nosuch'"),
     (["run", "--renderer", "pyrendr"], "did you mean 'pyrender'"),
-    (["run", "--renderer", "oracle,"], None),  # trailing comma ignored
+    (["run", "--renderer", "oracle,", "--scene", "triangle_coverage"], None),  # trailing comma ignored
     (["run", "--renderer", "cmd:"], "cmd:"),
     # an importable-looking spec that fails to import is bad usage, with the reason
     (["run", "--renderer", "no.such.module:Cls", "--scene", "triangle_coverage"], "cannot import module 'no.such.module'"),
