@@ -251,7 +251,7 @@ def test_failing_command_candidates_get_error_with_the_reason(fake, tmp_path):
 
     def msg(mode):
         r = res[("triangle_coverage", modes[mode])]
-        assert r.verdict == "error", (mode, r.verdict, r.message)
+        assert r.verdict == ("timeout" if mode == "hang" else "error"), (mode, r.verdict, r.message)
         return r.message
 
     m = msg("exit1")

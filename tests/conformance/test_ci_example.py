@@ -43,7 +43,7 @@ def test_the_ci_example_is_green_then_names_a_regression(tmp_path):
                                                                  ("triangle_coverage", "pass")]
     # a change breaks triangle_coverage too: red, and compare names exactly that pair
     bad = _job(tmp_path, "pr", "ci_candidates:Toggle", exp, baseline=str(tmp_path / "main" / "all"),
-               extra_env={"CI_CANDIDATE_BREAK": "cube_depth,triangle_coverage"})
+               extra_env={"CI_CANDIDATE_BREAK": "cube_depth,triangle_coverage", "SHARDS": "1"})
     assert bad.returncode == 1, bad.stdout + bad.stderr
     regressions = [x for x in bad.stdout.splitlines() if x.startswith("  regression")]
     assert len(regressions) == 1 and "triangle_coverage x ci_candidates:Toggle: pass -> fail" in regressions[0]

@@ -171,7 +171,7 @@ def test_dask_executor_gives_the_same_results_as_the_local_run(tmp_path):
     for k in a:
         assert (a[k].verdict, a[k].metrics, a[k].thresholds, a[k].reference) == \
             (b[k].verdict, b[k].metrics, b[k].thresholds, b[k].reference), k
-    assert b[("cube_depth", "candidates:CrashesOnCube")].verdict == "error"
+    assert b[("cube_depth", "candidates:CrashesOnCube")].verdict == "crash"
     assert "crashed" in b[("cube_depth", "candidates:CrashesOnCube")].message
     assert b[("triangle_coverage", "oracle")].verdict == "pass"
     assert meta["renderers"]["oracle"]["available"]
