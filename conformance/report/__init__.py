@@ -367,7 +367,9 @@ def build(out: Path) -> Path:
                     "vclass": _vclass(r.get("verdict")), "message": str(r.get("message") or ""),
                     "time": _time(r.get("time_s")), "passes": [str(p) for p in (r.get("passes") or [])],
                     "reference": str(r.get("reference") or ""), "rows": check_rows(r),
-                    "flags": [str(f) for f in (r.get("flags") or [])], **e})
+                    "flags": [str(f) for f in (r.get("flags") or [])], "expectation": str(r.get("expectation") or ""),
+                    "judged": str(r.get("judged") or ""),
+                    "attempts": r["attempts"] if isinstance(r.get("attempts"), int) else 1, **e})
             prev_s = scenes[i - 1] if i > 0 else None
             next_s = scenes[i + 1] if i + 1 < len(scenes) else None
             html = tpl.render(
@@ -393,7 +395,8 @@ def build(out: Path) -> Path:
                 row_cells.append({"verdict": str(r.get("verdict") or "unknown"), "vclass": _vclass(r.get("verdict")),
                                   "href": f"scenes/{scene_slug[s]}.html#r-{rslug[rn]}", "worst": worst_metric(r),
                                   "title": str(r.get("message") or ""), "time": _time(r.get("time_s")),
-                                  "flags": [str(f) for f in (r.get("flags") or [])], "thumb": thumbs.get(rn)})
+                                  "flags": [str(f) for f in (r.get("flags") or [])], "thumb": thumbs.get(rn),
+                                  "expectation": str(r.get("expectation") or "")})
             failing = any(c and c["verdict"] in FAILING for c in row_cells)
             rows.append({"scene": s, "page": f"scenes/{scene_slug[s]}.html", "failing": failing,
                          "topic": str(smeta.get(s, {}).get("topic") or ""), "cells": row_cells,

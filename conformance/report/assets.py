@@ -284,7 +284,7 @@ def _pair(sc: _Scene, spec: str, rs: str, r: dict, fr, ref, a, floor, curves, en
 
     # order: for a failing pair the wrong pixels come first
     order = ["render", "golden", "heat", "mask", "flip", "depth", "residual"]
-    if r.get("verdict") == "fail":
+    if r.get("verdict") == "fail" or (r.get("verdict") == "expected-fail" and r.get("judged") == "fail"):
         cov_bad = figs.get("mask", {}).get("bad", 0) > 0
         msg = str(r.get("message") or "")
         depth_bad = "depth" in msg and "depth" in figs

@@ -80,3 +80,19 @@ def test_swipe_and_flicker_between_any_two_frames(run, page):
     assert seen == ["hidden", "visible"]
     assert page.eval("document.getElementById('cmp-img-b').style.clipPath") == "none"
     assert page.problems() == []
+
+
+def test_an_expected_failure_shows_its_reason_in_the_report(tmp_path, monkeypatch):
+    from conformance.ci.expectations import Expectations, parse
+
+    monkeypatch.setenv("GFX_ORACLE_KEY_DIR", str(tmp_path / "keys"))
+    monkeypatch.syspath_prepend(str(HERE))
+    exp = Expectations(parse(f'[[expect]]\nscene = "cube_depth"\nrenderer = "{WRONG}"\nverdict = "fail"\n'
+                             'reason = "the depth path is off by one column"\n', "e.toml"))
+    runner.run(select_scenes(["cube_depth"]), [WRONG], tmp_path / "out", expectations=exp)
+    report.build(tmp_path / "out")
+    index = (tmp_path / "out" / "index.html").read_text()
+    assert ">expected-fail</a>" in index and "expected: the depth path is off by one column" in index
+    page = (tmp_path / "out" / "scenes" / "cube_depth.html").read_text()
+    assert "judged fail; expectation: the depth path is off by one column" in page
+    assert "Failing pair: the coverage error mask comes first" in page
