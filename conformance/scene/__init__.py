@@ -212,6 +212,8 @@ SCHEMA: dict[str, F] = {
     "meshes": F("tables", required=True, sub=_MESH),
     "lights": F("tables", [], sub=_LIGHT),
     "checks": F("tables", [], sub=_CHECK),
+    "catches": F("list[str]", [], doc="pipeline variants the scene must fail, `slot:name` or `slot:name:value` "
+                 "(docs/PIPELINE.md); each is rendered and judged in tests/conformance/test_scene_power.py"),
 }
 
 
@@ -342,10 +344,12 @@ class SceneFile:
     description: str
     checks: tuple[Check, ...]
     #: Hash of what the image depends on: the parsed scene without checks, topic,
-    #: description and requires, plus the bytes of asset files. Editing a threshold
+    #: description, requires, tags and catches, plus the bytes of asset files. Editing a threshold
     #: does not make a golden stale; editing geometry or an asset does.
     sha256: str = ""
     raw: dict[str, Any] = field(default_factory=dict)
+    #: The pipeline variants (``slot:name[:value]``) the scene exists to catch: each must fail it.
+    catches: tuple[str, ...] = ()
 
     @property
     def name(self) -> str:
@@ -680,13 +684,15 @@ def parse_scene(text: str, source: str = "<string>", name: str | None = None) ->
             raise v.fail(f"checks[{i}]", "needs min or max")
         checks.append(Check(c["metric"], c["min"], c["max"], c["source"], tuple(c["renderers"])))
     return SceneFile(scene=scene, path=Path(source), topic=d["topic"], description=d["description"],
-                     checks=tuple(checks), sha256=_render_hash(d, Path(source)), raw=d)
+                     checks=tuple(checks), sha256=_render_hash(d, Path(source)), raw=d,
+                     catches=tuple(d["catches"]))
 
 
 def _render_hash(d: dict[str, Any], source: Path) -> str:
     import json
 
-    keep = {k: val for k, val in d.items() if k not in ("checks", "topic", "description", "requires", "tags")}
+    keep = {k: val for k, val in d.items()
+            if k not in ("checks", "topic", "description", "requires", "tags", "catches")}
     h = hashlib.sha256(json.dumps(keep, sort_keys=True, default=str).encode())
     for t in [*d["textures"].values(), *d["meshes"]]:
         if t.get("file"):

@@ -5,8 +5,9 @@
   file nested a few thousand deep would raise RecursionError inside it.
 * **Names**: a scene name becomes a golden file name and a frames folder: it can never
   hold a path separator or ``..`` (:func:`name_problem`).
-* **Vocabularies**: ``requires`` against ``conformance.renderers.base.CAPABILITIES`` and
-  check metrics against ``conformance.judging.metrics.CHECK_METRICS``, with a did-you-mean.
+* **Vocabularies**: ``requires`` against ``conformance.renderers.base.CAPABILITIES``,
+  check metrics against ``conformance.judging.metrics.CHECK_METRICS``, with a did-you-mean,
+  and ``catches`` against the variants of :mod:`oracle.pipeline.variants`.
 * **Budgets** (:mod:`conformance.scene.budgets`): samples, texels, procedural texture
   cost and implicit-surface evaluation cost, checked before anything is generated.
 """
@@ -119,7 +120,31 @@ def vocabulary_problems(d: dict[str, Any]) -> list[tuple[str, str]]:
         if c["metric"] not in CHECK_METRICS:
             out.append((f"checks[{i}].metric", f"unknown metric {c['metric']!r}{suggest(c['metric'], CHECK_METRICS)}; "
                                                f"known: {', '.join(CHECK_METRICS)}"))
+    for i, entry in enumerate(d.get("catches", [])):
+        msg = catches_problem(entry)
+        if msg:
+            out.append((f"catches[{i}]", msg))
     return out
+
+
+def catches_problem(entry: str) -> str:
+    """Why a ``catches`` entry names no pipeline variant ("" when it does): it must be
+    ``slot:name`` or ``slot:name:value``, a choice :class:`oracle.pipeline.variants.Variants`
+    accepts (docs/PIPELINE.md lists them); the textbook is not a bug."""
+    from oracle.pipeline import Variants, registry
+
+    slot, sep, choice = entry.partition(":")
+    if not sep or not choice:
+        return (f"expected 'slot:name' or 'slot:name:value' (a variant of docs/PIPELINE.md), got {entry!r}; "
+                f"slots: {', '.join(registry())}")
+    if slot not in registry():
+        return f"unknown variant slot {slot!r}{suggest(slot, list(registry()))}; slots: {', '.join(registry())}"
+    try:
+        if not Variants({slot: choice}):
+            return f"{entry!r} is the textbook variant, which every scene passes"
+    except ValueError as e:
+        return str(e)
+    return ""
 
 
 def ssim_problem(d: dict[str, Any]) -> tuple[str, str] | None:
