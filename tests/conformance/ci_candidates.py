@@ -30,6 +30,9 @@ class Toggle(Renderer):
     name = "toggle"
     capabilities = ALL
 
+    def info(self):
+        return {"broken scenes": os.environ.get("CI_CANDIDATE_BREAK", "")}
+
     def render(self, scene):
         f = render(scene)
         broken = os.environ.get("CI_CANDIDATE_BREAK", "").split(",")

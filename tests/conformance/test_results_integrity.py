@@ -139,3 +139,20 @@ def test_names_that_differ_get_different_frame_folders(tmp_path):
     runner.run(select_scenes(["cube_depth"]), ["oracle", "ci_candidates:Toggle"], tmp_path / "out")
     files = sorted(p.name for p in (tmp_path / "out" / "frames" / "cube_depth").iterdir())
     assert len(files) == 3 and "oracle.npz" in files and "golden.npz" in files
+
+
+def test_resume_redoes_pairs_whose_renderer_configuration_changed(tmp_path, monkeypatch):
+    """ci_candidates:Toggle reports $CI_CANDIDATE_BREAK in its info(): a changed value is a
+    changed renderer configuration, so --resume must not keep the old verdicts."""
+    monkeypatch.delenv("CI_CANDIDATE_BREAK", raising=False)
+    scenes = select_scenes(SCENES)
+    out = tmp_path / "out"
+    first, _ = runner.run(scenes, ["ci_candidates:Toggle"], out)
+    assert [r.verdict for r in first] == ["pass", "pass"]
+    again, _ = runner.run(scenes, ["ci_candidates:Toggle"], out, resume=True)
+    assert [(r.config_hash, r.time_s) for r in again] == [(r.config_hash, r.time_s) for r in first]  # kept
+    monkeypatch.setenv("CI_CANDIDATE_BREAK", "cube_depth")
+    changed, _ = runner.run(scenes, ["ci_candidates:Toggle"], out, resume=True)
+    assert {r.scene: r.verdict for r in changed} == {"triangle_coverage": "pass", "cube_depth": "fail"}
+    assert all(r.config_hash != first[0].config_hash for r in changed)
+    assert len((out / "results.jsonl").read_text().splitlines()) == 2
