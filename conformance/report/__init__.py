@@ -552,6 +552,15 @@ def _scene_assets(out: Path, tmp: Path, jobs: list[dict]) -> list[dict]:
     return results
 
 
+def _one_thread_per_worker() -> None:
+    """Worker initializer: FLIP's OpenMP runtime (loaded later, by the first FLIP call)
+    gets one thread unless the user set ``OMP_NUM_THREADS``. The workers already run one
+    per CPU; OpenMP's own thread per CPU in each oversubscribed the machine and spun
+    (a 160 x 160 FLIP map: 0.10 s of CPU with two threads, 0.04 s with one; the map
+    is the same to the bit)."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
 def _map(fn, jobs: list[dict]) -> list[dict]:
     """``[fn(j) for j in jobs]``, in worker processes when that is worth it."""
     n = min(os.cpu_count() or 1, 4, len(jobs))
@@ -565,7 +574,8 @@ def _map(fn, jobs: list[dict]) -> list[dict]:
     # worker hung in its first FLIP call; threading.active_count() does not see such threads).
     # spawn needs an importable __main__; where there is none, the serial fallback below.
     try:
-        with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn")) as ex:
+        with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"),
+                                 initializer=_one_thread_per_worker) as ex:
             # big scenes first, so that the workers finish together
             order = sorted(range(len(jobs)), key=lambda i: -len(jobs[i]["pairs"]) - 4 * jobs[i]["aliasing"])
             futs = {i: ex.submit(fn, jobs[i]) for i in order}
