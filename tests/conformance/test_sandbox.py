@@ -101,7 +101,8 @@ def _descendants(pid: int) -> list[int]:
 def test_sigkill_of_the_judge_kills_the_sandbox_and_its_setsid_children(tmp_path, monkeypatch):
     marker = f"gfx-hostile-{uuid.uuid4().hex}"
     write_targets(tmp_path, monkeypatch, marker=marker)
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path / "mods"), str(HERE), str(ROOT)]))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path / "mods"), str(HERE), str(ROOT)]),
+               TMPDIR=str(tmp_path))  # a SIGKILLed judge cannot remove its workers' folders: keep them here
     judge = subprocess.Popen([PY, "-m", "conformance.cli", "run", "--renderer", "hostile:SlowSetsid", "--scene",
                               "triangle_coverage", "--out", str(tmp_path / "out"), "--timeout", "600"],
                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -253,7 +254,7 @@ def test_sigkill_of_the_judge_kills_an_unsandboxed_worker_too(tmp_path):
         "w = Worker('candidates:Hangs')\nw.start()\nassert w.sandbox.startswith('none:'), w.sandbox\n"
         "print('started', flush=True)\n"
         "w.render(load_scene('triangle_coverage').scene, 600)\n")
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(HERE), str(ROOT)]))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(HERE), str(ROOT)]), TMPDIR=str(tmp_path))
     env.pop("CONFORMANCE_STRICT", None)
     judge = subprocess.Popen([PY, str(script)], env=env, stdout=subprocess.PIPE, text=True)
     try:
