@@ -161,7 +161,7 @@ def project_to_light(
 
 
 def depth_map(
-    triangles: ArrayLike, light_vp: ArrayLike, size
+    triangles: ArrayLike, light_vp: ArrayLike, size, *, literal: bool = False
 ) -> tuple[Array, Array]:
     """Render the shadow map: the depth image from the light (seed "Step 1").
 
@@ -190,12 +190,146 @@ def depth_map(
     pieces: list[Array] = list(clip[inside_all])
     for c in clip[~inside_all]:
         pieces.extend(piece for piece, _ in clip_triangle(c, [NEAR_PLANE, FAR_PLANE]))
-    for c in pieces:
-        _raster_depth(_to_window(c, w, h), depth, slope)
+    win = _to_window(np.array(pieces).reshape(-1, 3, 4), w, h)
+    if literal or not np.all(np.abs(win) < 1e100):
+        for v in win:
+            _raster_depth(v, depth, slope)
+        return depth, slope
+    # in drawing order: runs of small triangles at once, large ones over their boxes
+    box = (np.ptp(win[..., 0], axis=1) + 1.0) * (np.ptp(win[..., 1], axis=1) + 1.0)
+    large = np.nonzero(box > _BATCH_MAX_BOX)[0]
+    start = 0
+    for i in [*large.tolist(), len(win)]:
+        if i > start:
+            _raster_depth_batch(win[start:i], depth, slope)
+        if i < len(win):
+            _raster_depth_banded(win[i], depth, slope)
+        start = i + 1
     return depth, slope
 
 
-def _raster_depth(v: Array, depth: Array, slope: Array) -> None:
+def depth_map_literal(triangles: ArrayLike, light_vp: ArrayLike, size) -> tuple[Array, Array]:
+    """:func:`depth_map` drawn one triangle at a time over its whole bounding box (the
+    literal form of the z-buffer loop; the fast form is tested equal to it bit for bit)."""
+    return depth_map(triangles, light_vp, size, literal=True)
+
+
+_EDGES = ((1, 2), (2, 0), (0, 1))  # edge k is opposite vertex k: from vertex A to vertex B
+#: Triangles whose bounding box holds more texels than this are drawn over the whole box
+#: (:func:`_raster_depth`: dense broadcast passes beat gathers there; measured on the
+#: shadow-map scenes: 14 large triangles 29 ms that way, 113 ms row-walked; the 320 small
+#: ones 18 ms one at a time, 8 ms row-walked together).
+_BATCH_MAX_BOX = 4096.0
+
+
+def _row_spans(v: Array, w: int, h: int):
+    """Per (triangle, row) of ``v`` (n, 3, 3) in window coordinates of a w x h map: the
+    triangle, the row, its edge coefficients and the exact covered columns
+    ``left..right`` (empty when ``left > right``) that :func:`_raster_depth`'s test
+    ``e_k >= 0`` gives; None when no triangle has a texel. The edge value along a row
+    is ``e = s (c - b (p_x - x_A))``, with ``s`` the orientation and ``c``, ``b``
+    constant along the row, as :func:`_raster_depth` computes it in floating point;
+    rows are bisected with that expression (see :func:`_raster_depth_batch`)."""
+    x, y = v[..., 0], v[..., 1]
+    area2 = (x[:, 1] - x[:, 0]) * (y[:, 2] - y[:, 0]) - (x[:, 2] - x[:, 0]) * (y[:, 1] - y[:, 0])
+    x0 = np.maximum(np.ceil(x.min(axis=1) - 0.5), 0).astype(np.int64)
+    x1 = np.minimum(np.floor(x.max(axis=1) - 0.5), w - 1).astype(np.int64)
+    y0 = np.maximum(np.ceil(y.min(axis=1) - 0.5), 0).astype(np.int64)
+    y1 = np.minimum(np.floor(y.max(axis=1) - 0.5), h - 1).astype(np.int64)
+    keep = np.nonzero((area2 != 0.0) & (x0 <= x1) & (y0 <= y1))[0]
+    if keep.size == 0:
+        return None
+    rows = y1[keep] - y0[keep] + 1
+    tri = np.repeat(keep, rows)  # one entry per (triangle, row)
+    row = np.arange(tri.size) - np.repeat(np.cumsum(rows) - rows, rows) + y0[tri]
+    py, sr = row + 0.5, np.where(area2[tri] > 0, 1.0, -1.0)
+    lo, hi = x0[tri], x1[tri]
+    coef = []
+    for ia, ib in _EDGES:
+        xa = x[tri, ia]
+        coef.append((sr, (x[tri, ib] - xa) * (py - y[tri, ia]), y[tri, ib] - y[tri, ia], xa))
+    left, right = lo.copy(), hi.copy()
+    for s_, c, b, xa in coef:
+        f_lo = s_ * (c - b * (lo + 0.5 - xa)) >= 0
+        f_hi = s_ * (c - b * (hi + 0.5 - xa)) >= 0
+        ia, ib = lo.copy(), hi.copy()  # on split rows: pred(ia) == f_lo != pred(ib)
+        act = np.nonzero((f_lo != f_hi) & (hi - lo > 1))[0]
+        while act.size:
+            mid = (ia[act] + ib[act]) // 2
+            same = (s_[act] * (c[act] - b[act] * (mid + 0.5 - xa[act])) >= 0) == f_lo[act]
+            ia[act[same]], ib[act[~same]] = mid[same], mid[~same]
+            act = act[ib[act] - ia[act] > 1]
+        # this edge's columns on the row: [lo, hi], none, [lo, ia] or [ib, hi]
+        left = np.maximum(left, np.where(f_lo, lo, np.where(f_hi, ib, hi + 1)))
+        right = np.minimum(right, np.where(f_lo, np.where(f_hi, hi, ia), np.where(f_hi, hi, lo - 1)))
+    return area2, tri, row, coef, left, right
+
+
+def _raster_depth_batch(v: Array, depth: Array, slope: Array) -> None:
+    """:func:`_raster_depth` for every triangle of ``v`` (n, 3, 3) in turn, computed at
+    once (coordinates below 1e100, which the caller checks, so no product overflows).
+
+    Row walk over exact spans: along a row of texel centres each edge value, as
+    :func:`_raster_depth` computes it in floating point,
+    ``e = s ((x_B - x_A)(p_y - y_A) - (y_B - y_A)(p_x - x_A))``, is monotone in the column
+    (the rounded ``p_x - x_A`` is monotone, and a product with a constant and a
+    difference from a constant keep it so), so ``e_k >= 0`` holds on one interval of the
+    row's columns, found by bisection with that expression; the row's covered texels are
+    the intersection of the three intervals. Only those are generated, with the same
+    operations as the literal form for their edge values and depth. The z-test LESS in
+    drawing order keeps, per texel, the first fragment whose depth equals the minimum
+    over its fragments, if below the depth already stored; its triangle gives the slope."""
+    h, w = depth.shape
+    sp = _row_spans(v, w, h) if v.shape[0] else None
+    if sp is None:
+        return
+    area2, tri, row, coef, left, right = sp
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    cnt = np.maximum(right - left + 1, 0)
+    fr = np.repeat(np.arange(tri.size), cnt)  # the row of each fragment
+    px = (np.arange(fr.size) - np.repeat(np.cumsum(cnt) - cnt, cnt) + left[fr]) + 0.5
+    e = [s_[fr] * (c[fr] - b[fr] * (px - xa[fr])) for s_, c, b, xa in coef]
+    ft = tri[fr]
+    zz = (e[0] * z[ft, 0] + e[1] * z[ft, 1] + e[2] * z[ft, 2]) / np.abs(area2[ft])
+    texel = (h - 1 - row[fr]) * w + (px - 0.5).astype(np.int64)
+    flat_depth, flat_slope = depth.reshape(-1), slope.reshape(-1)
+    ok = np.nonzero(zz < flat_depth[texel])[0]  # LESS against what earlier triangles left
+    best = np.full(h * w, np.inf)
+    np.minimum.at(best, texel[ok], zz[ok])
+    ok = ok[zz[ok] == best[texel[ok]]]
+    first = np.full(h * w, fr.size)
+    np.minimum.at(first, texel[ok], ok)
+    hit = np.nonzero(first < fr.size)[0]
+    wf = first[hit]
+    t = ft[wf]
+    dzdx = ((z[t, 1] - z[t, 0]) * (y[t, 2] - y[t, 0]) - (z[t, 2] - z[t, 0]) * (y[t, 1] - y[t, 0])) / area2[t]
+    dzdy = ((z[t, 2] - z[t, 0]) * (x[t, 1] - x[t, 0]) - (z[t, 1] - z[t, 0]) * (x[t, 2] - x[t, 0])) / area2[t]
+    flat_depth[hit] = zz[wf]
+    flat_slope[hit] = np.hypot(dzdx, dzdy)
+
+
+def _raster_depth_banded(v: Array, depth: Array, slope: Array, band: int = 32) -> None:
+    """:func:`_raster_depth` of one large triangle, each band of ``band`` rows over the
+    columns its exact row spans (:func:`_row_spans`) reach instead of the whole box: the
+    texels left out are ones the triangle does not cover, so the maps are the same."""
+    h, w = depth.shape
+    sp = _row_spans(v[None], w, h)
+    if sp is None:
+        return
+    _, _, row, _, left, right = sp
+    for r0 in range(0, row.size, band):
+        sl = slice(r0, r0 + band)
+        full = left[sl] <= right[sl]
+        if np.any(full):
+            rr = row[sl][full]
+            _raster_depth(v, depth, slope, (int(left[sl][full].min()), int(right[sl][full].max()),
+                                            int(rr.min()), int(rr.max())))
+
+
+def _raster_depth(v: Array, depth: Array, slope: Array, box: tuple[int, int, int, int] | None = None) -> None:
+    """Draw triangle ``v`` (3, 3) (window x, y, depth) into the maps: the texel centres
+    of its bounding box (or of ``box = (x0, x1, y0, y1)``, inside it) on or inside its
+    edges get its depth where it is less than the stored one (LESS), and its slope."""
     h, w = depth.shape
     x, y, z = v[:, 0], v[:, 1], v[:, 2]
     area2 = (x[1] - x[0]) * (y[2] - y[0]) - (x[2] - x[0]) * (y[1] - y[0])
@@ -205,6 +339,8 @@ def _raster_depth(v: Array, depth: Array, slope: Array) -> None:
     x1 = min(int(np.floor(np.max(x) - 0.5)), w - 1)
     y0 = max(int(np.ceil(np.min(y) - 0.5)), 0)
     y1 = min(int(np.floor(np.max(y) - 0.5)), h - 1)
+    if box is not None:
+        x0, x1, y0, y1 = max(x0, box[0]), min(x1, box[1]), max(y0, box[2]), min(y1, box[3])
     if x0 > x1 or y0 > y1:
         return
     px = (np.arange(x0, x1 + 1) + 0.5)[None, :]  # broadcast: (1, W) and (H, 1), not meshgrid copies

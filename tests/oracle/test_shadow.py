@@ -69,6 +69,46 @@ def test_light_view_projection_bad_input():
 
 
 # --------------------------------------------------------------------------- depth map
+def _bits(a):
+    return np.ascontiguousarray(a).view(np.int64)
+
+
+def _soup(rng, n, lo, hi, scale):
+    """n random triangles, centres uniform in [lo, hi]^3, edges up to ``scale`` long."""
+    c = rng.uniform(lo, hi, size=(n, 1, 3))
+    return c + rng.uniform(-scale, scale, size=(n, 3, 3))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_depth_map_row_walk_equals_the_literal_loop_bit_for_bit(seed):
+    """The fast depth map (small triangles row-walked together, large ones over their
+    boxes) against the literal triangle-at-a-time loop: depth and slope equal to the bit,
+    on soups of small, medium and huge triangles in random order, crossing the near and
+    far planes, with exact duplicates (equal depths: the first one drawn keeps the
+    texel), vertices on texel centres and triangles sharing edges."""
+    rng = np.random.default_rng(seed)
+    vp = directional_vp()
+    small = _soup(rng, 300, -3.0, 3.0, 0.15)
+    medium = _soup(rng, 20, -3.0, 3.0, 1.0)
+    huge = np.concatenate([quad(0.0, 3.0), quad(0.5, 8.0), _soup(rng, 3, -2.0, 2.0, 12.0)])
+    tris = np.concatenate([small, medium, huge, small[:40], medium[:5]])  # duplicates drawn later
+    tris = tris[rng.permutation(len(tris))]
+    # vertices snapped to texel centres of a 64^2 map, triangles sharing those edges
+    snap = quad(-0.25, 2.0)
+    for size in (16, 64, (96, 40), 256):
+        fast = sh.depth_map(np.concatenate([tris, snap]), vp, size)
+        slow = sh.depth_map_literal(np.concatenate([tris, snap]), vp, size)
+        for a, b in zip(fast, slow, strict=True):
+            np.testing.assert_array_equal(_bits(a), _bits(b))
+    edge_vp = np.diag([1 / 32, 1 / 32, -1 / 16, 1.0])  # window x = (X / 32 + 1) 32: centres at half-integers
+    centres = np.array([[[-31.5, -31.5, 1], [0.5, -31.5, 2], [0.5, 0.5, 3]],
+                        [[-31.5, -31.5, 1], [0.5, 0.5, 3], [-31.5, 0.5, 2]],
+                        [[0.5, 0.5, 3], [0.5, -31.5, 2], [-31.5, -31.5, 1]]])  # the first again, reversed
+    for a, b in zip(sh.depth_map(centres, edge_vp, 64), sh.depth_map_literal(centres, edge_vp, 64), strict=True):
+        np.testing.assert_array_equal(_bits(a), _bits(b))
+    assert np.count_nonzero(sh.depth_map(centres, edge_vp, 64)[0] < 1.0) > 0
+
+
 def test_depth_map_coverage_of_a_known_triangle():
     vp = sh.light_view_projection("directional", [0, 0, 10], [0, 0, 0], [0, 1, 0],
                                   near=2.0, far=12.0, half_size=4.0)
