@@ -81,15 +81,27 @@ def reflection(scene: Scene, mat, pos: NDArray, n: NDArray, variants: Variants |
     return mat.reflectivity * c
 
 
-def detail_normal(mesh: Mesh, world: NDArray, vidx: NDArray, frag_uv: NDArray, n: NDArray) -> NDArray:
+def detail_normal(mesh: Mesh, world: NDArray, vidx: NDArray, frag_uv: NDArray, n: NDArray,
+                  face: NDArray | None = None) -> NDArray:
     """Course notes "Bump mapping" (3D form, in the triangle's tangent frame) or a normal map.
 
     ``world`` (N, 3) the mesh's world positions, ``vidx`` (n, 3) each fragment's face,
     ``frag_uv`` (n, 2) its texture coordinates, ``n`` (n, 3) its interpolated unit normal.
+    ``face`` (n,), each fragment's face index when known: the tangents (one per triangle)
+    are then computed once per face drawn and gathered, the same numbers as per fragment.
     """
     mat = mesh.material
-    p, uv = world[vidx], mesh.uvs[vidx]
-    t, b = triangle_tangents(p[:, 0], p[:, 1], p[:, 2], uv[:, 0], uv[:, 1], uv[:, 2])
+    if face is not None:
+        drawn = np.flatnonzero(np.bincount(face, minlength=len(mesh.indices)))
+        slot = np.zeros(len(mesh.indices), np.int64)
+        slot[drawn] = np.arange(drawn.size)
+        which = slot[face]
+        p, uv = world[mesh.indices[drawn]], mesh.uvs[mesh.indices[drawn]]
+        t, b = triangle_tangents(p[:, 0], p[:, 1], p[:, 2], uv[:, 0], uv[:, 1], uv[:, 2])
+        t, b = t[which], b[which]
+    else:
+        p, uv = world[vidx], mesh.uvs[vidx]
+        t, b = triangle_tangents(p[:, 0], p[:, 1], p[:, 2], uv[:, 0], uv[:, 1], uv[:, 2])
     s0, t0 = frag_uv[:, 0], frag_uv[:, 1]
     if mat.bump is not None:
         img = mat.bump.image[..., 0]

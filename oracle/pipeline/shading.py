@@ -267,7 +267,7 @@ def shade_mesh(scene: Scene, mesh: Mesh, md: Vertices, fr: Fragments, sampler: T
     else:
         n = v_.fn("shading.normals")(interp(md.normals), _safe_face_normals(md.world, vidx))
     if mat.bump is not None or mat.normal_map is not None:
-        n = detail_normal(mesh, md.world, vidx, fr.uv, n)
+        n = detail_normal(mesh, md.world, vidx, fr.uv, n, face)
     if mat.solid is not None:
         mat = _with_kd(mat, solid_kd(mat, pos))  # multiplies k_d, as an image texture does
     occ = None

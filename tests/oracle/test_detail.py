@@ -97,3 +97,30 @@ def test_displacement_moves_vertices_by_the_height_texture():
     sf = load_scene("displacement_mapping")
     z = sf.scene.meshes[0].positions[:, 2]
     assert z.min() >= -1e-12 and z.max() == pytest.approx(0.15, abs=0.01)  # h in [0, 1] times scale
+
+
+@pytest.mark.parametrize("kind", ["bump", "normal_map"])
+def test_detail_normals_from_per_face_tangents_equal_per_fragment_ones(kind):
+    """Tangents computed once per face drawn and gathered are, to the bit, those the
+    literal per-fragment form computes (Lengyel's formula on each fragment's triangle),
+    on a mesh of many triangles with fragments in arbitrary face order."""
+    from oracle.pipeline.environment import detail_normal
+
+    rng = np.random.default_rng(7)
+    p, f, _ = icosphere(2)
+    uv = np.stack([0.5 + 0.5 * np.arctan2(p[:, 0], p[:, 2]) / np.pi, 0.5 + 0.5 * p[:, 1]], axis=1) + rng.uniform(
+        0, 1e-3, size=(len(p), 2))
+    tex = S.Texture("d", rng.uniform(size=(16, 16, 3)), min_filter="linear")
+    mat = S.Material(bump=tex, bump_scale=2.0) if kind == "bump" else S.Material(normal_map=tex)
+    mesh = S.Mesh("s", p, f, mat, uvs=uv)
+    face = rng.integers(0, len(f), size=3000)
+    face[:5] = face[0]  # repeated faces
+    w = rng.uniform(size=(face.size, 3))
+    w /= w.sum(axis=1, keepdims=True)
+    frag_uv = np.einsum("nk,nkj->nj", w, uv[f[face]])
+    n = p[f[face]].mean(axis=1)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    literal = detail_normal(mesh, p, f[face], frag_uv, n)
+    fast = detail_normal(mesh, p, f[face], frag_uv, n, face)
+    np.testing.assert_array_equal(fast.view(np.int64), literal.view(np.int64))
+    assert np.all(np.isfinite(literal)) and not np.allclose(literal, n)  # the detail map did something
