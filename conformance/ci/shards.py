@@ -74,6 +74,26 @@ def _same(cfg: dict) -> dict:
     return {k: v for k, v in cfg.items() if k not in ("scenes", "shard")}
 
 
+def _check_shards(folders: list[Path], labels: list[str]) -> list[str]:
+    """Shards of one split: the same N, each I once; a warning if some are missing."""
+    parsed = [parse_shard(x) if x else None for x in labels]
+    if not any(parsed):
+        return []
+    ns = {p[1] for p in parsed if p}
+    if len(ns) > 1 or None in parsed:
+        raise ShardError("merge: the folders come from different splits (" + ", ".join(
+            f"{f}: {x or 'no --shard'}" for f, x in zip(folders, labels, strict=True)) + ")")
+    n = next(iter(ns))
+    seen: dict[int, Path] = {}
+    for f, (i, _) in zip(folders, parsed, strict=True):
+        if i in seen:
+            raise ShardError(f"merge: shard {i}/{n} is both {seen[i]} and {f}")
+        seen[i] = f
+    missing = sorted(set(range(1, n + 1)) - set(seen))
+    return [f"merge: shard(s) {', '.join(f'{i}/{n}' for i in missing)} not given: the merged run is partial"] \
+        if missing else []
+
+
 def merge(folders: list[Path], out: Path) -> tuple[list[dict], list[str]]:
     """Combine shard output folders into ``out``: results (re-signed), run.json, frames.
 
@@ -100,6 +120,7 @@ def merge(folders: list[Path], out: Path) -> tuple[list[dict], list[str]]:
             diff = [k for k in base if _same(m["config"]).get(k) != base[k]]
             raise ShardError(f"merge: {f} was run with another configuration than {folders[0]} "
                              f"({', '.join(diff)} differ); shards must come from one command")
+    warnings += _check_shards(folders, [str(m["config"].get("shard") or "") for m in metas])
     records, owner = [], {}
     for f, m in zip(folders, metas, strict=True):
         w: list[str] = []

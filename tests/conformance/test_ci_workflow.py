@@ -188,6 +188,10 @@ def test_two_shards_merged_equal_a_single_run_pair_for_pair(tmp_path, capsys):
     assert (tmp_path / "m" / "index.html").exists()
     assert (tmp_path / "m" / "frames" / "cube_depth" / "oracle.npz").exists()
     capsys.readouterr()
+    assert cli.main(["merge", str(tmp_path / "s1"), str(tmp_path / "s1"), "--out", str(tmp_path / "m1")]) == 2
+    assert "shard 1/2 is both" in capsys.readouterr().err
+    assert cli.main(["merge", str(tmp_path / "s1"), "--out", str(tmp_path / "m1")]) == 1
+    assert "shard(s) 2/2 not given: the merged run is partial" in capsys.readouterr().err
     # a shard of another configuration is refused
     assert _run(tmp_path, "other", "--renderer", "oracle", *_scenes(*CHEAP), "--shard", "2/2")[0] == 0
     assert cli.main(["merge", str(tmp_path / "s1"), str(tmp_path / "other"), "--out", str(tmp_path / "m2")]) == 2
