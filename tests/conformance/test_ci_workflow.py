@@ -226,6 +226,8 @@ def test_compare_names_exactly_the_injected_regression(tmp_path, monkeypatch, ca
     regressions = [line for line in text.splitlines() if line.startswith("  regression")]
     assert regressions == [next(line for line in regressions if "cube_depth x ci_candidates:Toggle: pass -> fail"
                                 in line)]
+    metric = [line for line in text.splitlines() if line.startswith("  metric")]
+    assert len(metric) == 1 and "cube_depth x ci_candidates:Toggle" in metric[0] and "coverage_diff_px 0 -> " in metric[0]
     page = (tmp_path / "new" / "compare.html").read_text()
     assert "cube_depth" in page and page.count("<img") == 3
     assert cli.main(["compare", str(tmp_path / "old"), str(tmp_path / "old")]) == 0
