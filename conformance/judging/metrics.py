@@ -612,7 +612,7 @@ def partial_coverage(analytic: NDArray, eps: float = 1e-9) -> NDArray[np.bool_]:
 
 
 def coverage_compare(test_mask: NDArray, ref_mask: NDArray, ref_partial: NDArray) -> CoverageComparison:
-    """dEQP-style coverage check (VK-GL-CTS tcuRasterizationVerifier; peers.md).
+    """dEQP-style coverage check (VK-GL-CTS tcuRasterizationVerifier).
 
     Each pixel is classified by the true primitive: full (``ref_mask`` and not partial),
     none (not ``ref_mask`` and not partial) or partial (``ref_partial``, e.g.

@@ -593,32 +593,10 @@ def band(scene: Scene, color: NDArray, *, test_mask: NDArray | None = None,
     kind_name = "isotropic"
     if tex.min_filter in _HULL_FILTERS:
         kind_name = "footprint hull"
-        q = len(pyramid) - 1
-        ma = float(tex.max_anisotropy)
-        px = np.hypot(xs[..., 0] * w0, xs[..., 1] * h0)  # candidate lengths, texels (n, K)
-        py = np.hypot(ys[..., 0] * w0, ys[..., 1] * h0)
-        pmax = np.maximum(px.max(axis=1), py.max(axis=1))
-        pmin = np.minimum(px.min(axis=1), py.min(axis=1))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = np.where(pmin > 0, np.minimum(ma, 2.0 * pmax / pmin), ma)
-        lam_aniso = lam_lo[rr, cc] - np.log2(np.maximum(ratio, 1.0))
-        l_lo = np.clip(np.floor(lam_aniso), 0, q).astype(np.int64)
-        l_hi = np.clip(np.floor(lam_hi[rr, cc]) + 1, 0, q).astype(np.int64)
-        mi = lam_hi[rr, cc] > 0
-        # the footprint axes: analytic directions, lengthened to the longest candidate
-        jx = duv[rr, cc, 0:2] * (w0, h0)
-        jy = duv[rr, cc, 2:4] * (w0, h0)
-        lx, ly = np.hypot(jx[:, 0], jx[:, 1]), np.hypot(jy[:, 0], jy[:, 1])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            jx = jx * np.where(lx > 0, px.max(axis=1) / lx, 1.0)[:, None]
-            jy = jy * np.where(ly > 0, py.max(axis=1) / ly, 1.0)[:, None]
-        jx, jy = _clamped_axes(jx, jy, ma)
-        if mi.any():
-            h_lo, h_hi = hull_band(tex, s[mi], t[mi], jx[mi], jy[mi], l_lo[mi], l_hi[mi], st, slack_px,
-                                   pyramid)
-            lo_full, hi_full = np.full((s.size, 3), np.nan), np.full((s.size, 3), np.nan)
-            lo_full[mi], hi_full[mi] = h_lo, h_hi
-            boxes.append((lo_full, hi_full, mi))
+        hull = _hull_boxes(tex, pyramid, s, t, xs, ys, duv[rr, cc], lam_lo[rr, cc], lam_hi[rr, cc], (w0, h0), st,
+                           slack_px)
+        if hull is not None:
+            boxes.append(hull)
     a, b = a_img[rr, cc], b_img[rr, cc]
     v = col[rr, cc]
 
@@ -657,6 +635,41 @@ def band(scene: Scene, color: NDArray, *, test_mask: NDArray | None = None,
     return BandResult(lo=lo_img, hi=hi_img, checked=checked, outside=outside, excess=excess,
                       kind=kind_name, lod_lo=np.where(checked, lam_lo, np.nan),
                       lod_hi=np.where(checked, lam_hi, np.nan), outside_iso=outside_iso, color=col)
+
+
+def _hull_boxes(tex: Texture, pyramid: list[NDArray], s: NDArray, t: NDArray, xs: NDArray, ys: NDArray,
+                duv: NDArray, lam_lo: NDArray, lam_hi: NDArray, size: tuple[int, int], st: BandSettings,
+                slack_px: float) -> tuple[NDArray, NDArray, NDArray] | None:
+    """The anisotropic filters' box per checked pixel (:func:`hull_band` over the footprint
+    hull), as ``(lo, hi, valid)``, or None when no pixel is minified. ``xs``, ``ys``: the
+    candidate uv derivatives (n, K, 2); ``duv``: the analytic ones (n, 4)."""
+    w0, h0 = size
+    q = len(pyramid) - 1
+    ma = float(tex.max_anisotropy)
+    px = np.hypot(xs[..., 0] * w0, xs[..., 1] * h0)  # candidate lengths, texels (n, K)
+    py = np.hypot(ys[..., 0] * w0, ys[..., 1] * h0)
+    pmax = np.maximum(px.max(axis=1), py.max(axis=1))
+    pmin = np.minimum(px.min(axis=1), py.min(axis=1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(pmin > 0, np.minimum(ma, 2.0 * pmax / pmin), ma)
+    lam_aniso = lam_lo - np.log2(np.maximum(ratio, 1.0))
+    l_lo = np.clip(np.floor(lam_aniso), 0, q).astype(np.int64)
+    l_hi = np.clip(np.floor(lam_hi) + 1, 0, q).astype(np.int64)
+    mi = lam_hi > 0
+    if not mi.any():
+        return None
+    # the footprint axes: analytic directions, lengthened to the longest candidate
+    jx = duv[:, 0:2] * (w0, h0)
+    jy = duv[:, 2:4] * (w0, h0)
+    lx, ly = np.hypot(jx[:, 0], jx[:, 1]), np.hypot(jy[:, 0], jy[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        jx = jx * np.where(lx > 0, px.max(axis=1) / lx, 1.0)[:, None]
+        jy = jy * np.where(ly > 0, py.max(axis=1) / ly, 1.0)[:, None]
+    jx, jy = _clamped_axes(jx, jy, ma)
+    h_lo, h_hi = hull_band(tex, s[mi], t[mi], jx[mi], jy[mi], l_lo[mi], l_hi[mi], st, slack_px, pyramid)
+    lo_full, hi_full = np.full((s.size, 3), np.nan), np.full((s.size, 3), np.nan)
+    lo_full[mi], hi_full[mi] = h_lo, h_hi
+    return lo_full, hi_full, mi
 
 
 _AFFINE_CACHE: dict[int, tuple[weakref.ref, tuple[NDArray, NDArray, Frame]]] = {}

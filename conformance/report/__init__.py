@@ -352,55 +352,10 @@ def build(out: Path) -> Path:
             })
         scene_assets = _scene_assets(out, tmp, jobs)
         env = _env()
-        page_env = _csp(env, "scene.js")
-        tpl = env.get_template("scene.html")
-        for i, (s, a) in enumerate(zip(scenes, scene_assets, strict=True)):
-            m = smeta.get(s, {})
-            entries = []
-            for rn in renderers:
-                r = cells.get((s, rn))
-                if r is None:
-                    continue
-                e = a["entries"].get(rn, {"figures": [], "notes": [], "extra": []})
-                entries.append({
-                    "spec": rn, "anchor": "r-" + rslug[rn], "verdict": str(r.get("verdict") or "unknown"),
-                    "vclass": _vclass(r.get("verdict")), "message": str(r.get("message") or ""),
-                    "time": _time(r.get("time_s")), "passes": [str(p) for p in (r.get("passes") or [])],
-                    "reference": str(r.get("reference") or ""), "rows": check_rows(r),
-                    "flags": [str(f) for f in (r.get("flags") or [])], "expectation": str(r.get("expectation") or ""),
-                    "judged": str(r.get("judged") or ""),
-                    "attempts": r["attempts"] if isinstance(r.get("attempts"), int) else 1, **e})
-            prev_s = scenes[i - 1] if i > 0 else None
-            next_s = scenes[i + 1] if i + 1 < len(scenes) else None
-            html = tpl.render(
-                scene=s, meta={"topic": str(m.get("topic") or ""), "description": str(m.get("description") or ""),
-                               "requires": [str(x) for x in (m.get("requires") or [])],
-                               "reference": str(m.get("reference") or "")},
-                entries=entries, a=a, run=_run_rows(meta), zooms=ZOOMS, **page_env,
-                prev={"name": prev_s, "page": scene_slug[prev_s] + ".html"} if prev_s else None,
-                next={"name": next_s, "page": scene_slug[next_s] + ".html"} if next_s else None)
-            (tmp / "scenes" / f"{scene_slug[s]}.html").write_text(html, encoding="utf-8")
-
+        _write_scene_pages(tmp / "scenes", scenes, renderers, cells, smeta, meta, scene_assets, scene_slug, rslug, env)
         counts = {v: sum(1 for r in results if r.get("verdict") == v) for v in VERDICTS}
         other = len(results) - sum(counts.values())
-        rows = []
-        for s, a in zip(scenes, scene_assets, strict=True):
-            thumbs = thumbnails(a)
-            row_cells = []
-            for rn in renderers:
-                r = cells.get((s, rn))
-                if r is None:
-                    row_cells.append(None)
-                    continue
-                row_cells.append({"verdict": str(r.get("verdict") or "unknown"), "vclass": _vclass(r.get("verdict")),
-                                  "href": f"scenes/{scene_slug[s]}.html#r-{rslug[rn]}", "worst": worst_metric(r),
-                                  "title": str(r.get("message") or ""), "time": _time(r.get("time_s")),
-                                  "flags": [str(f) for f in (r.get("flags") or [])], "thumb": thumbs.get(rn),
-                                  "expectation": str(r.get("expectation") or "")})
-            failing = any(c and c["verdict"] in FAILING for c in row_cells)
-            rows.append({"scene": s, "page": f"scenes/{scene_slug[s]}.html", "failing": failing,
-                         "topic": str(smeta.get(s, {}).get("topic") or ""), "cells": row_cells,
-                         "thumb": thumbs.get("golden")})
+        rows = _index_rows(scenes, renderers, cells, smeta, scene_assets, scene_slug, rslug)
         build_s = time.perf_counter() - t0
         html = env.get_template("index.html").render(
             rows=rows, renderers=_renderer_rows(renderers, meta, results), run=_run_rows(meta), counts=counts,
@@ -419,6 +374,63 @@ def build(out: Path) -> Path:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return out / "index.html"
+
+
+def _write_scene_pages(pages: Path, scenes: list[str], renderers: list[str], cells: dict, smeta: dict, meta: dict,
+                       scene_assets: list[dict], scene_slug: dict[str, str], rslug: dict[str, str], env) -> None:
+    """One page per scene into ``pages``: every renderer's verdict, checks and figures."""
+    page_env = _csp(env, "scene.js")
+    tpl = env.get_template("scene.html")
+    for i, (s, a) in enumerate(zip(scenes, scene_assets, strict=True)):
+        m = smeta.get(s, {})
+        entries = []
+        for rn in renderers:
+            r = cells.get((s, rn))
+            if r is None:
+                continue
+            e = a["entries"].get(rn, {"figures": [], "notes": [], "extra": []})
+            entries.append({
+                "spec": rn, "anchor": "r-" + rslug[rn], "verdict": str(r.get("verdict") or "unknown"),
+                "vclass": _vclass(r.get("verdict")), "message": str(r.get("message") or ""),
+                "time": _time(r.get("time_s")), "passes": [str(p) for p in (r.get("passes") or [])],
+                "reference": str(r.get("reference") or ""), "rows": check_rows(r),
+                "flags": [str(f) for f in (r.get("flags") or [])], "expectation": str(r.get("expectation") or ""),
+                "judged": str(r.get("judged") or ""),
+                "attempts": r["attempts"] if isinstance(r.get("attempts"), int) else 1, **e})
+        prev_s = scenes[i - 1] if i > 0 else None
+        next_s = scenes[i + 1] if i + 1 < len(scenes) else None
+        html = tpl.render(
+            scene=s, meta={"topic": str(m.get("topic") or ""), "description": str(m.get("description") or ""),
+                           "requires": [str(x) for x in (m.get("requires") or [])],
+                           "reference": str(m.get("reference") or "")},
+            entries=entries, a=a, run=_run_rows(meta), zooms=ZOOMS, **page_env,
+            prev={"name": prev_s, "page": scene_slug[prev_s] + ".html"} if prev_s else None,
+            next={"name": next_s, "page": scene_slug[next_s] + ".html"} if next_s else None)
+        (pages / f"{scene_slug[s]}.html").write_text(html, encoding="utf-8")
+
+
+def _index_rows(scenes: list[str], renderers: list[str], cells: dict, smeta: dict, scene_assets: list[dict],
+                scene_slug: dict[str, str], rslug: dict[str, str]) -> list[dict]:
+    """The index matrix: a row per scene, a cell per renderer (verdict, link, thumbnail)."""
+    rows = []
+    for s, a in zip(scenes, scene_assets, strict=True):
+        thumbs = thumbnails(a)
+        row_cells = []
+        for rn in renderers:
+            r = cells.get((s, rn))
+            if r is None:
+                row_cells.append(None)
+                continue
+            row_cells.append({"verdict": str(r.get("verdict") or "unknown"), "vclass": _vclass(r.get("verdict")),
+                              "href": f"scenes/{scene_slug[s]}.html#r-{rslug[rn]}", "worst": worst_metric(r),
+                              "title": str(r.get("message") or ""), "time": _time(r.get("time_s")),
+                              "flags": [str(f) for f in (r.get("flags") or [])], "thumb": thumbs.get(rn),
+                              "expectation": str(r.get("expectation") or "")})
+        failing = any(c and c["verdict"] in FAILING for c in row_cells)
+        rows.append({"scene": s, "page": f"scenes/{scene_slug[s]}.html", "failing": failing,
+                     "topic": str(smeta.get(s, {}).get("topic") or ""), "cells": row_cells,
+                     "thumb": thumbs.get("golden")})
+    return rows
 
 
 def thumbnails(a: dict) -> dict[str, str]:

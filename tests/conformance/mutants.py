@@ -507,7 +507,7 @@ material = "gated"
 [[checks]]
 metric = "ssim"
 min = 0.999
-source = "issue 2: SSIM >= 0.999 for pyrender"
+source = "the suite's structural bar for pyrender: SSIM >= 0.999 (docs/METRICS.md)"
 renderers = ["oracle", "pyrender"]
 
 [[checks]]
