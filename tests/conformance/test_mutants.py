@@ -23,14 +23,11 @@ import pytest
 
 from conformance import golden, runner
 from conformance.judging import attribution
+from conformance.runner.loop import safe_name
 from conformance.scene import load_scene, scene_names, select_scenes
 from oracle.pipeline import render
 
 CLEAN = M.spec(M.Clean)
-
-
-def _safe(spec: str) -> str:
-    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in spec)
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +57,7 @@ def outcome(tmp_path_factory):
         res, _ = runner.run(sfs, specs, out, jobs=2, progress_stream=io.StringIO())
         for r in res:
             results[(r.scene, r.renderer)] = r
-            frames[(r.scene, r.renderer)] = out / "frames" / r.scene / f"{_safe(r.renderer)}.npz"
+            frames[(r.scene, r.renderer)] = out / "frames" / safe_name(r.scene) / f"{safe_name(r.renderer)}.npz"
         scenefiles.update({sf.name: sf for sf in sfs})
     t_run = time.perf_counter() - t0
     refs = {}
