@@ -229,3 +229,15 @@ def test_a_fill_rule_sample_pattern_or_resolve_variant_is_named(name, variant, s
     sc = _slanted_intersection_msaa4() if name == "slanted" else load_scene(name).scene
     fs = attribution.attribute(_as_candidate(render(sc, variant=variant)), render(sc), sc)
     assert [(f.stage, f.hypothesis) for f in fs] == [(stage, hypothesis)], attribution.summary(fs)
+
+
+def test_two_differences_at_once_are_named_together():
+    """Phong's lobe and no distance falloff at once: neither alone explains a pixel (the
+    falloff changes every lit one); the second pass renders the best single variant with
+    each other one and names the pair."""
+    sf = load_scene("sphere_blinn_phong")
+    variant = {"shading.specular": "phong", "lights.incident": "falloff:0"}
+    fs = attribution.attribute(_as_candidate(render(sf.scene, variant=variant)), render(sf.scene), sf.scene)
+    assert [(f.stage, f.hypothesis) for f in fs] == [("shading", "falloff=0+phong_reflection")], \
+        attribution.summary(fs)
+    assert "two differences at once" in fs[0].message

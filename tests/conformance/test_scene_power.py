@@ -40,12 +40,8 @@ STAGE_OF_SLOT = {"resolve.depth": "depth"}
 #: names instead and why: the test holds attribution to exactly that, so an entry must go
 #: when attribution learns the variant (the record stays true, as mutants.py's holes do).
 MISATTRIBUTED = {
-    ("blinn_phong_specular_exponents", "shading.exponent:offset"): (
-        "unattributed", "attribution has no hypothesis for an exponent off by one (only the clamp to 128)"),
     ("slivers_point", "raster.sample_positions:corner"): (
         "geometry", "on sub-pixel slivers every moved sample lies beyond the edge pixels, which reads as geometry"),
-    ("sphere_msaa4", "resolve.depth:average"): (
-        "output", "only depth differs; the 8-bit output hypothesis claims pixels whose colors already agree"),
 }
 
 #: Bars an outside renderer's color can be held to: SSIM and PSNR alone are not among them.

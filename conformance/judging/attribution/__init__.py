@@ -62,7 +62,9 @@ ownership.
 
 A hypothesis explains a differing pixel when it predicts the test's color within half
 the color tolerance; hypotheses of the surface stages are tried together and claim
-pixels greedily, the one explaining most first. Findings come back largest first, the
+pixels greedily, the one explaining most first; what they leave gets a second pass, the
+best single variant rendered together with each other one (two differences at once).
+Findings come back largest first, the
 unattributed remainder last. When nothing differs beyond the default tolerance
 (:data:`COLOR_TOL`) but the colors do differ (a check with a tighter bar failed), the
 analysis is repeated at half the largest color difference (at least :data:`COLOR_FLOOR`),

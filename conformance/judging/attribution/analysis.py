@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from conformance.judging import metrics
-from conformance.judging.attribution.findings import Finding
+from conformance.judging.attribution.findings import STAGES, Finding
 from conformance.judging.attribution.surface import OFFSETS, SurfaceModel, at, pct
 from oracle.pipeline import registry, render, setup, world_triangles
 from oracle.raster import parse_samples
@@ -168,8 +168,10 @@ class _Analysis:
         best = None
         for name, (text, f) in cands.items():
             p = f(self.r)
-            ok = self.remaining & (np.abs(self.t - p).max(axis=-1) <= 0.5 * self.ctol)
-            change = (np.abs(p - self.r).max(axis=-1) > self.ctol) | ok
+            moved = np.abs(p - self.r).max(axis=-1)
+            # an encoding explains only a color difference: pixels it leaves alone are not its
+            ok = self.remaining & (np.abs(self.t - p).max(axis=-1) <= 0.5 * self.ctol) & (moved > 0.5 * self.ctol)
+            change = (moved > self.ctol) | ok
             n_ok = int(np.count_nonzero(ok))
             if n_ok >= max(3, 0.5 * self.ndiff) and n_ok >= PRECISION * np.count_nonzero(change):
                 if best is None or n_ok > best[0]:
@@ -207,6 +209,9 @@ class _Analysis:
         elif self.n_samples > 1:
             cands.append(("coverage", "gamma_resolve", "the samples resolved in gamma space (mean(c^2.2)^(1/2.2))",
                           {"resolve.average": "gamma"}))
+        if self.n_samples > 1 and self.dt is not None:
+            cands.append(("depth", "depth_resolve_average", "the samples' depths averaged (uncovered ones at the far "
+                          "plane) instead of the nearest sample's", {"resolve.depth": "average"}))
         self.tried.append("fill rules, sample patterns and resolve")
         best = None
         for stage, name, text, choice in cands:
@@ -220,6 +225,9 @@ class _Analysis:
                 vm = np.asarray(fr.aovs["mask"], dtype=np.float64)
                 same &= np.abs(vm - self.mask_t) <= 1e-6
                 changed |= np.abs(vm - self.mask_r) > 1e-6
+            if self.dt is not None and self.dr is not None:
+                same &= ~self._depth_differs(np.asarray(fr.depth, dtype=np.float64), self.dt)
+                changed |= self._depth_differs(np.asarray(fr.depth, dtype=np.float64), self.dr)
             ok = self.remaining & same
             n_ok, n_change = int(np.count_nonzero(ok)), int(np.count_nonzero(changed | ok))
             if n_ok >= max(3, 0.5 * int(np.count_nonzero(self.remaining))) and n_ok >= PRECISION * n_change:
@@ -230,6 +238,13 @@ class _Analysis:
             self.claim(stage, name, ok, lambda n: (
                 f"{text} reproduces {n} of the {self.ndiff} differing pixels ({pct(n, self.npx)} of the image; "
                 "the oracle rendered with that rule)"))
+
+    def _depth_differs(self, a: NDArray, b: NDArray) -> NDArray:
+        """Pixels where depth a differs from b beyond the relative tolerance (or one is infinite)."""
+        both = np.isfinite(a) & np.isfinite(b)
+        with np.errstate(invalid="ignore"):
+            rel = np.abs(a - b) / np.maximum(np.abs(b), 1e-30)
+        return (np.isfinite(a) != np.isfinite(b)) | (both & (rel > self.dtol))
 
     # ------------------------------------------------------------------ coverage / geometry
     def _ring(self) -> NDArray:
@@ -524,11 +539,13 @@ class _Analysis:
         diff = self.remaining[rows, cols]
         e0 = np.abs(t - r).max(axis=-1)
         cands = []
+        preds = []
         for h in hyps:
             p = h.predict(t, r)
             if p is None:
                 continue
             err = np.abs(t - p).max(axis=-1)
+            preds.append((h, err))
             ok = diff & np.isfinite(err) & (err <= 0.5 * self.ctol)
             g = h.global_prediction(t, r) if h.global_prediction is not None else p
             change = np.isfinite(g).all(axis=1) & (np.abs(g - r).max(axis=-1) > self.ctol)
@@ -537,6 +554,7 @@ class _Analysis:
                 cands.append((h, ok, err, change))
         left = np.ones(len(rows), dtype=bool)
         minimum = max(3, 0.01 * self.ndiff)
+        scored = [(h, err) for h, err in preds]
         while cands:
             scores = []
             for _h, ok, _, change in cands:
@@ -555,6 +573,55 @@ class _Analysis:
             mask[rows[sel], cols[sel]] = True
             self.claim(h.stage, h.name, mask, h.message(sel, e0, err), {**h.values(sel),
                                                                                "precision": h.precision})
+        self._pairs(surf, scored, t, r, diff & left, e0, minimum)
+
+    def _pairs(self, surf: SurfaceModel, scored: list, t: NDArray, r: NDArray, todo: NDArray, e0: NDArray,
+               minimum: float) -> None:
+        """Two differences at once, a second pass on the residual: the single variant that
+        reduces the error of the still unexplained pixels most is rendered together with each
+        other variant (of another slot); the pair explaining most claims the pixels it explains,
+        if it is precise (:data:`PRECISION`) there."""
+        if int(np.count_nonzero(todo)) < minimum:
+            return
+        singles = []  # (stage, name, text, variant, its error per pixel)
+        for h, err in scored:
+            if h.choice is not None:
+                singles.append((h.stage, h.name, h.text, h.choice, err))
+            for v, choice in h.grid or []:
+                p = surf.delta(choice)(t, r)
+                singles.append((h.stage, f"{h.name}={v:g}", f"{h.label} {v:g}", choice, np.abs(t - p).max(axis=-1)))
+
+        def gain(err: NDArray) -> float:
+            return float(np.mean(np.maximum(e0[todo] - np.where(np.isfinite(err[todo]), err[todo], np.inf), 0.0)))
+
+        if not singles:
+            return
+        self.tried.append("pairs of variants")
+        a = max(singles, key=lambda x: gain(x[4]))
+        if gain(a[4]) <= 0:
+            return
+        free = todo | ~self.differs[surf.rows, surf.cols]  # a pair may not contradict the agreeing pixels
+        best = None
+        for b in singles:
+            if set(a[3]) & set(b[3]):
+                continue  # one slot holds one variant
+            p = surf.delta({**a[3], **b[3]})(t, r)
+            err = np.abs(t - p).max(axis=-1)
+            ok = todo & (err <= 0.5 * self.ctol)
+            change = (np.abs(p - r).max(axis=-1) > self.ctol) | ok
+            n_ok = int(np.count_nonzero(ok))
+            if n_ok >= minimum and n_ok >= PRECISION * int(np.count_nonzero(change & free)):
+                if best is None or n_ok > best[0]:
+                    best = (n_ok, b, ok, err)
+        if best is None:
+            return
+        _, b, ok, err = best
+        mask = np.zeros((self.h, self.w), dtype=bool)
+        mask[surf.rows[ok], surf.cols[ok]] = True
+        e_ok, r_ok = float(e0[ok].mean()), float(err[ok].mean())
+        self.claim(a[0], f"{a[1]}+{b[1]}", mask, lambda n: (
+            f"two differences at once: {a[2]} and {b[2]} together explain {n} px "
+            f"(mean color error {e_ok:.3g} -> {r_ok:.2g})"), {"second_stage": float(STAGES.index(b[0]))})
 
     def _unattributed(self) -> None:
         m = self.remaining

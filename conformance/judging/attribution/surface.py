@@ -48,6 +48,10 @@ class Hypothesis:
     global_prediction: Callable[[NDArray, NDArray], NDArray] | None = None
     applicable: int = 0
     precision: float = 1.0
+    #: The pipeline variant it renders (None for the fitted ones), so that two can be combined.
+    choice: Mapping[str, Any] | None = None
+    #: For a fitted family: its members, (value, variant), for the same purpose.
+    grid: list[tuple[float, Mapping[str, Any]]] | None = None
 
     def predict(self, t: NDArray, r: NDArray) -> NDArray | None:
         return self.predict_fn(t, r)
@@ -97,7 +101,7 @@ class SurfaceModel:
         hyps: list[Hypothesis] = []
 
         def add(stage: str, name: str, label: str, text: str, choice: Mapping[str, Any]) -> None:
-            hyps.append(Hypothesis(stage, name, label, text, self.delta(choice)))
+            hyps.append(Hypothesis(stage, name, label, text, self.delta(choice), choice=choice))
 
         if kind != "msaa":  # under MSAA the shading point is the pixel center whatever the samples
             for o in OFFSETS:
@@ -174,6 +178,10 @@ class SurfaceModel:
             {"shading.specular": "unnormalized_half"})
         add("shading", "unclamped_lambert", "diffuse term", "the Lambert term n . l not clamped at 0",
             {"shading.diffuse": "unclamped"})
+        for k in (1, -1):
+            if all(m.shininess + k > 0 for m in lit):
+                add("shading", "exponent_offset", "specular lobe", f"the specular exponent off by {k:+d} (p {k:+d})",
+                    {"shading.exponent": ("offset", float(k))})
         if any(m.shininess > 128 for m in lit):
             add("shading", "exponent_clamped", "specular lobe", "the specular exponent clamped to 128",
                 {"shading.exponent": "clamped:128"})
@@ -235,7 +243,8 @@ class SurfaceModel:
             return describe(n, state["v"][sel], e0[sel].mean(), err[sel].mean(), h.precision)
 
         h = Hypothesis(stage, name, label, "", pred, lambda sel: {value_name: float(np.median(state["v"][sel]))},
-                       message, global_prediction=lambda t, r: state["global_prediction"])
+                       message, global_prediction=lambda t, r: state["global_prediction"],
+                       grid=[(v, choice(v)) for v in grid])
         return h
 
     def _lod_hypothesis(self, ctol: float) -> Hypothesis:
