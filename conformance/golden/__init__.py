@@ -192,6 +192,15 @@ class Change:
     changed_px: int = 0
 
 
+def _holds(path: Path, sha: str) -> bool:
+    """Whether ``path`` is a regular file whose bytes hash to ``sha`` (a content-addressed
+    name alone is no proof: a file altered in place keeps its name)."""
+    try:
+        return path.is_file() and hashlib.sha256(path.read_bytes()).hexdigest() == sha
+    except OSError:
+        return False
+
+
 def regenerate(scenes: list[SceneFile], root: Path | None = None, log=print) -> list[Change]:
     """Re-render goldens for ``scenes``, say what changed, and swap them in atomically."""
     root = root or golden_dir()
@@ -216,7 +225,7 @@ def regenerate(scenes: list[SceneFile], root: Path | None = None, log=print) -> 
                 ch = Change(sf.name, "changed", float("inf"), frame.color.shape[0] * frame.color.shape[1])
         else:
             ch = Change(sf.name, "new")
-        if not (root / fname).exists():
+        if not _holds(root / fname, sha):
             _write_atomic(root / fname, data)
         entries[sf.name] = {"file": fname, "sha256": sha, "scene_sha256": sf.sha256,
                             "oracle_version": ORACLE_VERSION, "settings": settings(sf)}
@@ -226,7 +235,7 @@ def regenerate(scenes: list[SceneFile], root: Path | None = None, log=print) -> 
             ref_data = frame_bytes(bandlimited(sf.scene, kind))
             ref_sha = hashlib.sha256(ref_data).hexdigest()
             ref_name = f"{sf.name}.ref.{ref_sha[:12]}.npz"
-            if not (root / ref_name).exists():
+            if not _holds(root / ref_name, ref_sha):
                 _write_atomic(root / ref_name, ref_data)
             entries[sf.name].update(reference=kind, reference_file=ref_name, reference_sha256=ref_sha)
         changes.append(ch)

@@ -80,3 +80,15 @@ def test_stale_and_corrupt_goldens_are_detected(scenes, tmp_path):
     (tmp_path / entry["file"]).write_bytes(b"garbage")
     with pytest.raises(golden.GoldenError, match="does not match its sha256"):
         golden.load_golden(scenes[0], tmp_path)
+
+
+def test_regenerate_rewrites_a_golden_altered_in_place(scenes, tmp_path):
+    """A golden's file name holds its hash, but a file altered in place keeps its name:
+    regeneration must compare the bytes, not trust the name, and restore them."""
+    golden.regenerate(scenes[:1], tmp_path, log=lambda *_: None)
+    entry = json.loads((tmp_path / "manifest.json").read_text())["scenes"][NAMES[0]]
+    path = tmp_path / entry["file"]
+    good = path.read_bytes()
+    path.write_bytes(good[:-8] + b"tampered")
+    golden.regenerate(scenes[:1], tmp_path, log=lambda *_: None)
+    assert path.read_bytes() == good
