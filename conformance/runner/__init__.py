@@ -10,7 +10,7 @@ Judging a frame is :mod:`conformance.judging.judge`.
 """
 
 from conformance.judging.judge import check_frame, judge, reference
-from conformance.runner.executors import DAEMON_HINT, ExecutorError, open_executor, release_workers, remote_pair
+from conformance.runner.executors import ExecutorError, open_executor, release_workers, remote_pair
 from conformance.runner.loop import (
     OutputLocked,
     ResumeError,
@@ -28,7 +28,7 @@ from conformance.runner.loop import (
 from conformance.runner.record import VERDICTS, Result, Verdict, exit_failing, load_results
 from conformance.runner.worker import DEFAULT_TIMEOUT_S, STARTUP_TIMEOUT_S, Worker
 
-__all__ = ["DAEMON_HINT", "DEFAULT_TIMEOUT_S", "STARTUP_TIMEOUT_S", "VERDICTS", "ExecutorError", "OutputLocked",
+__all__ = ["DEFAULT_TIMEOUT_S", "STARTUP_TIMEOUT_S", "VERDICTS", "ExecutorError", "OutputLocked",
            "Result", "ResumeError", "Verdict", "Worker", "check_frame", "exit_failing", "git_commit", "judge",
            "load_results", "locked", "open_executor", "reference", "release_workers", "remote_pair", "run",
            "run_config", "run_metadata", "run_pair", "safe_name", "save_frame", "scene_hash", "worker_info"]

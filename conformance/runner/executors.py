@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import multiprocessing as mp
 import os
 import tempfile
 import threading
@@ -54,8 +53,6 @@ def remote_pair(spec: str, sf: SceneFile, ref: tuple[Frame, str], timeout: float
     process's pool (started on first use, restarted after a crash or timeout).
     """
     os.environ.setdefault("GFX_ORACLE_CMD_TIMEOUT", f"{timeout + 5:g}")
-    if mp.current_process().daemon:
-        raise RuntimeError(DAEMON_HINT)
     w = _checkout(spec)
     if w.conventions_error:
         with _POOL_LOCK:
@@ -98,16 +95,6 @@ def run_on_executor(executor: Executor, todo: list, refs: dict, out: Path, timeo
                        "capabilities": []}
 
 
-#: Why a daemonic executor process cannot run pairs, and the fix.
-DAEMON_HINT = ("this executor process is daemonic, and a daemonic process cannot start the renderer worker "
-               "processes that isolate crashes and timeouts; start the dask workers with "
-               "DASK_DISTRIBUTED__WORKER__DAEMON=False (dask config distributed.worker.daemon: false)")
-
-
-def _is_daemon() -> bool:
-    return bool(mp.current_process().daemon)
-
-
 class ExecutorError(ValueError):
     """An ``--executor`` that is malformed or cannot be reached (a usage error)."""
 
@@ -135,14 +122,6 @@ def open_executor(url: str | None):
     except Exception as e:  # noqa: BLE001 - OSError, TimeoutError, ...: say which scheduler
         raise ExecutorError(f"--executor {url}: cannot connect to the dask scheduler at {address} "
                             f"({type(e).__name__}: {e})") from None
-    try:
-        daemonic = [w for w, d in client.run(_is_daemon).items() if d]
-    except Exception as e:  # noqa: BLE001
-        client.close()
-        raise ExecutorError(f"--executor {url}: cannot query the dask workers ({type(e).__name__}: {e})") from None
-    if daemonic:
-        client.close()
-        raise ExecutorError(f"--executor {url}: {len(daemonic)} worker(s) cannot run pairs: {DAEMON_HINT}")
     try:
         yield client.get_executor()
     finally:

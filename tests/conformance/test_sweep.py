@@ -147,9 +147,8 @@ def test_dask_executor_gives_the_same_results_as_the_local_run(tmp_path):
     """The same pairs on a dask.distributed LocalCluster (loopback only: one worker
     process, two threads, reached through ``dask://127.0.0.1:PORT`` as the CLI does): the
     same verdicts, metrics and frames; a crashing candidate still costs only its pair.
-    dask's worker processes are daemonic by default, and a daemonic process cannot start
-    the renderer worker processes, so the cluster is started with daemon = False (what
-    runner.DAEMON_HINT tells users; open_executor refuses daemonic workers)."""
+    dask's worker processes are daemonic, as by default: renderer workers are plain
+    subprocesses, which a daemonic process may start."""
     try:
         import dask
         import distributed
@@ -159,7 +158,7 @@ def test_dask_executor_gives_the_same_results_as_the_local_run(tmp_path):
     scenes = select_scenes(["triangle_coverage", "cube_depth"])
     specs = ["oracle", "candidates:CrashesOnCube"]
     local, _ = runner.run(scenes, specs, tmp_path / "local", timeout=60)
-    with dask.config.set({"distributed.worker.daemon": False}), distributed.LocalCluster(
+    with dask.config.set({"distributed.worker.daemon": True}), distributed.LocalCluster(
             n_workers=1, threads_per_worker=2, processes=True, host="127.0.0.1", dashboard_address=None) as cluster:
         url = "dask://" + cluster.scheduler_address.removeprefix("tcp://")  # dask://127.0.0.1:PORT
         with runner.open_executor(url) as executor:
