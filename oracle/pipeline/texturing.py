@@ -29,12 +29,26 @@ _GL_MIN = {
 }
 
 
-def _filter(image: NDArray, name: str, s: NDArray, t: NDArray, wrap: str) -> NDArray:
+def _filter(image: NDArray, name: str, s: NDArray, t: NDArray, wrap: str, cubic_a: float = -0.5) -> NDArray:
     if name == "nearest":
         return tx.sample_nearest(image, s, t, wrap)
     if name == "linear":
         return tx.sample_bilinear(image, s, t, wrap)
-    return tx.sample_bicubic(image, s, t, wrap)
+    return tx.sample_bicubic(image, s, t, wrap, a=cubic_a)
+
+
+@register("texturing.bicubic")
+def bicubic_textbook() -> float:
+    """Keys' cubic convolution with a = -1/2 (:func:`oracle.texture.cubic_kernel`), the one
+    that reproduces quadratics."""
+    return -0.5
+
+
+@register("texturing.bicubic", "a", param=True, default=-0.75)
+def bicubic_a(param: float = -0.75) -> float:
+    """Keys' kernel with another free parameter ``a`` (default -0.75, a common GPU and
+    image-library choice): a sharper, ringing magnification."""
+    return float(param)
 
 
 # ------------------------------------------------------------------ level of detail
@@ -197,7 +211,8 @@ class TextureSampler:
         out = np.empty((len(s), 3))
         mag = lam <= 0.0
         if mag.any():
-            out[mag] = _filter(tex.image, tex.mag_filter, s[mag], t[mag], tex.wrap)
+            out[mag] = _filter(tex.image, tex.mag_filter, s[mag], t[mag], tex.wrap,
+                               self.variants.fn("texturing.bicubic")())
         m = ~mag
         if not m.any():
             return out

@@ -241,3 +241,15 @@ def test_two_differences_at_once_are_named_together():
     assert [(f.stage, f.hypothesis) for f in fs] == [("shading", "falloff=0+phong_reflection")], \
         attribution.summary(fs)
     assert "two differences at once" in fs[0].message
+
+
+def test_a_bicubic_kernel_off_by_less_than_the_default_tolerance_is_named():
+    """Keys' a = -0.75 instead of -0.5 changes texture_magnification_bicubic by at most 0.0073,
+    under the 0.01 default: a check with a 0.001 bar fails it, and attribution names the kernel."""
+    sf = load_scene("texture_magnification_bicubic")
+    ref = render(sf.scene)
+    test = _as_candidate(render(sf.scene, variant={"texturing.bicubic": "a:-0.75"}))
+    assert 0.001 < np.abs(test.color - ref.color).max() < attribution.COLOR_TOL
+    fs = attribution.attribute(test, ref, sf.scene)
+    assert [(f.stage, f.hypothesis) for f in fs] == [("texture", "bicubic_a")], attribution.summary(fs)
+    assert "a = -0.75" in fs[0].message

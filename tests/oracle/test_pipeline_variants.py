@@ -115,6 +115,7 @@ SHOWN_BY = {
     ("texturing.mag_filter", "bicubic"): "texture_magnification_bilinear",
     ("texturing.min_filter", "linear_mipmap_linear"): "texture_minification_nearest_mip",
     ("texturing.wrap", "repeat"): lambda: _texture(load_scene("texture_tiling"), wrap="clamp_to_edge"),
+    ("texturing.bicubic", "a"): "texture_magnification_bicubic",
     ("texturing.coords", "v_flip"): "texture_magnification_nearest",
     ("texturing.coords", "half_texel"): "texture_magnification_nearest",
     ("texturing.pyramid", "decimation"): "texture_minification_trilinear",

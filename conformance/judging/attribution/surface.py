@@ -139,6 +139,10 @@ class SurfaceModel:
         add("texture", "half_texel", "texture filters", "texel centers at integers (a half-texel offset)",
             {"texturing.coords": "half_texel"})
         mags = {t.mag_filter for t in textured}
+        if "bicubic" in mags:
+            for a in (-0.75, -1.0, -0.25, 0.0):
+                add("texture", "bicubic_a", "texture filters", f"the bicubic kernel with a = {a:g} instead of -0.5",
+                    {"texturing.bicubic": ("a", a)})
         for f in ("nearest", "linear", "bicubic"):
             if mags != {f}:
                 add("texture", f"mag_{f}", "texture filters", f"magnification filter {f}", {"texturing.mag_filter": f})
