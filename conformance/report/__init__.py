@@ -483,8 +483,9 @@ def _time(t: Any) -> str:
 
 #: Where a scene's image folder records what it was drawn from (see :func:`_scene_assets`).
 ASSETS_KEY_FILE = ".assets.json"
-#: Result fields the scene images do not depend on (a re-run changes them every time).
-VOLATILE_FIELDS = ("time_s",)
+#: Result fields the scene images do not depend on (a re-run changes them every time:
+#: the render time, the line's place in the file and its signature, keyed per run).
+VOLATILE_FIELDS = ("time_s", "seq", "mac")
 
 
 def _code_digest() -> str:

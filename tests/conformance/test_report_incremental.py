@@ -10,6 +10,7 @@ import pytest
 
 from conformance import report, runner
 from conformance.report import assets
+from conformance.runner import record
 from conformance.scene import select_scenes
 
 SHIFTED = "candidates:ShiftedPixelCenter"
@@ -71,16 +72,22 @@ def test_a_changed_frame_or_results_line_redraws_that_scene_only(run_dir, tmp_pa
     assert drawn == ["jaggies_point"]
 
     drawn.clear()
+    key = record.run_key(out)
+
+    def write(lines):  # as the judge writes them: each line signed, numbered in writing order
+        (out / "results.jsonl").write_text("".join(record.signed_line(r, len(lines) - i, key) + "\n"
+                                                   for i, r in enumerate(lines)))
+
     lines = [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()]
     for r in lines:
-        r["time_s"] = 123.0  # a re-run's timings change nothing drawn
-    (out / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in lines))
+        r["time_s"] = 123.0  # a re-run's timings, order and signatures change nothing drawn
+    write(lines)
     report.build(out)
     assert drawn == []
     for r in lines:
         if r["scene"] == "triangle_coverage" and r["renderer"] == SHIFTED:
             r["message"] = "another message"
-    (out / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in lines))
+    write(lines)
     report.build(out)
     assert drawn == ["triangle_coverage"]
 
