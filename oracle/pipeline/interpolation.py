@@ -52,6 +52,33 @@ def perspective_permuted(lam: NDArray, tri: NDArray, w: NDArray) -> Weights:
     return lam[:, p], tri[:, p], w[:, p]
 
 
+@register("interpolation.clipped")
+def clipped_textbook(weights: NDArray) -> NDArray:
+    """The corners of a clipped piece as the clipper made them: a vertex on a clip plane is
+    ``(1 - t) v_a + t v_b`` of its edge, for its position and its attributes alike."""
+    return weights
+
+
+@register("interpolation.clipped", "reversed")
+def clipped_reversed(weights: NDArray) -> NDArray:
+    """The attributes of each vertex made by clipping interpolated the wrong way along its
+    edge, ``t f_a + (1 - t) f_b`` instead of ``(1 - t) f_a + t f_b`` (the intersection's
+    parameter taken from the other endpoint); positions and depth unchanged."""
+    out = np.array(weights, dtype=np.float64, copy=True)
+    two = np.count_nonzero(out, axis=-1) == 2
+    for idx in zip(*np.nonzero(two), strict=True):
+        row = out[idx]
+        nz = np.nonzero(row)[0]
+        row[nz] = row[nz[::-1]]
+    return out
+
+
+def _attr_weights(variants: Variants, weights: NDArray) -> NDArray:
+    if variants.is_textbook("interpolation.clipped"):
+        return weights
+    return variants.fn("interpolation.clipped")(weights)
+
+
 def surface_points(scene: Scene, raster: Raster, prims: Primitives, offs: NDArray,
                    variants: Variants) -> SurfacePoints:
     """The shading evaluations of the covered samples (see the module docstring)."""
@@ -82,9 +109,10 @@ def surface_points(scene: Scene, raster: Raster, prims: Primitives, offs: NDArra
     lam = screen_barycentric(xy, tri_xy)
     lam_v, _, w_v = _weights(variants, lam, tri_xy, w)
     beta = perspective_correct(lam_v, w_v)
-    b_src = np.einsum("nk,nki->ni", beta, prims.weights[u_pid])
+    b_src = np.einsum("nk,nki->ni", beta, _attr_weights(variants, prims.weights[u_pid]))
     b_depth = b_src
-    if not variants.is_textbook("interpolation.perspective"):  # depth comes from the z-buffer, untouched
+    if not (variants.is_textbook("interpolation.perspective") and variants.is_textbook("interpolation.clipped")):
+        # depth comes from the z-buffer, untouched
         b_depth = np.einsum("nk,nki->ni", perspective_correct(lam, w), prims.weights[u_pid])
     return SurfacePoints(rr, cc, ss, inv, u_pid, xy, lam, b_src, b_depth)
 
@@ -99,7 +127,7 @@ def fragments(pts: SurfacePoints, raster: Raster, prims: Primitives, sel, varian
     """One mesh's evaluations ``sel`` as :class:`Fragments` (raster data after the variant)."""
     pid = pts.pid[sel]
     lam, tri, w = _weights(variants, pts.lam[sel], raster.screen[pid], raster.w[pid])
-    return Fragments(prims.face[pid], pts.bary[sel], lam, tri, w, prims.weights[pid])
+    return Fragments(prims.face[pid], pts.bary[sel], lam, tri, w, _attr_weights(variants, prims.weights[pid]))
 
 
 def texture_coords(mesh: Mesh, fr: Fragments) -> None:

@@ -131,6 +131,25 @@ def incident_falloff(light: Light, x: NDArray, param: float = 0.0) -> tuple[NDAr
     return l, e * (r2 ** (1.0 - float(param) / 2.0))[..., None]
 
 
+@register("lights.count")
+def count_textbook(n: int) -> list[int]:
+    """Every light of the scene, in order (the indices of the lights that are evaluated)."""
+    return list(range(n))
+
+
+@register("lights.count", "first", param=True, default=1)
+def count_first(n: int, param: int = 1) -> list[int]:
+    """Only the first ``param`` lights evaluated (default 1: a renderer with a single light, or
+    a light limit below the scene's count)."""
+    return list(range(min(n, int(param))))
+
+
+@register("lights.count", "missing", param=True, default=0)
+def count_missing(n: int, param: int = 0) -> list[int]:
+    """Light ``param`` (default 0) left out, the others evaluated (an off-by-one in the light loop)."""
+    return [k for k in range(n) if k != int(param)]
+
+
 # ------------------------------------------------------------------ frequency and normals
 @register("shading.frequency")
 def frequency_textbook(shading: str) -> str:
@@ -191,7 +210,8 @@ def blinn_phong(scene: Scene, mat, pos: NDArray, n: NDArray, shadows: Shadows | 
     light_at, p = v_.fn("lights.incident"), v_.fn("shading.exponent")(mat.shininess)
     gate = v_.fn("shading.gate")(mat.specular_gate)
     v = normalize(scene.camera.eye - pos)
-    for k, light in enumerate(scene.lights):
+    for k in v_.fn("lights.count")(len(scene.lights)):
+        light = scene.lights[k]
         l, energy = light_at(light, pos)  # energy = I / r^2 (or a directional irradiance)
         n_dot_l = np.sum(n * l, axis=-1)
         d = lambert_term(mat.kd, energy, n_dot_l) if "d" in terms else 0.0

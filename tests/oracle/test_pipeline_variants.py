@@ -89,6 +89,7 @@ def _turned_camera(sf):
 #: For each variant (slot, name): the canonical scene that shows it, or a function of it.
 SHOWN_BY = {
     ("clipping.triangle", "drop"): "near_plane_crossing",
+    ("interpolation.clipped", "reversed"): "near_plane_crossing",
     ("raster.sample_positions", "mirrored"): "jaggies_msaa4",
     ("raster.sample_positions", "center"): "jaggies_msaa4",
     ("raster.sample_positions", "corner"): "triangle_coverage",
@@ -140,6 +141,8 @@ SHOWN_BY = {
     ("shading.terms", "no_specular"): "sphere_blinn_phong",
     ("lights.incident", "reversed_directional"): "shadow_directional_map",
     ("lights.incident", "falloff"): "light_falloff",
+    ("lights.count", "first"): "multiple_lights",
+    ("lights.count", "missing"): "multiple_lights",
     ("shading.frequency", "flat"): "shading_phong",
     ("shading.frequency", "gouraud"): "shading_phong",
     ("shading.frequency", "phong"): "shading_flat",
