@@ -105,15 +105,21 @@ def judge(sf: SceneFile, renderer: str, frame: Frame, ref: Frame,
     return ("fail" if failures else "pass"), m, thresholds, "; ".join(failures)
 
 
-def attribute(sf: SceneFile, frame: Frame, ref: Frame, msg: str) -> tuple[list[str], list[dict], str]:
+def attribute(sf: SceneFile, frame: Frame, ref: Frame, msg: str, metrics_: dict | None = None,
+              thresholds_: dict | None = None,
+              conv: conventions.Conventions | None = None) -> tuple[list[str], list[dict], str]:
     """Which pipeline stage a failing frame is wrong in (conformance.judging.attribution), from a live
     oracle render: goldens keep no AOVs (face_id, bary, uv, ...), attribution needs them.
-    Advice only: if attribution itself fails, the verdict stands and the message says so."""
+    ``metrics_`` and ``thresholds_`` (the judge's): attribution's color tolerance is the bar of
+    the failing color check (:func:`conformance.judging.attribution.check_tolerance`);
+    ``conv``: the renderer's declared conventions. Advice only: if attribution itself fails,
+    the verdict stands and the message says so."""
     from conformance.judging import attribution
 
     try:
         live = ref if "face_id" in ref.aovs else oracle_render(sf.scene)
-        fs = attribution.attribute(frame, live, sf.scene)
+        tol = attribution.check_tolerance(metrics_ or {}, thresholds_ or {})
+        fs = attribution.attribute(frame, live, sf.scene, color_tol=tol, conv=conv)
     except Exception as e:  # noqa: BLE001 - never turn a verdict into an error
         return [], [], f"{msg} | attribution failed: {type(e).__name__}: {e}"
     if not fs:

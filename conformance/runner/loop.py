@@ -419,7 +419,7 @@ def render_and_judge(w: Worker, spec: str, sf: SceneFile, ref: tuple[Frame, str]
         return Result(**base, verdict="error", message=f"cannot judge the frame: {type(e).__name__}: {e}", time_s=dt)
     stages, findings = [], []
     if verdict == "fail":
-        stages, findings, msg = attribute(sf, payload, ref[0], msg)
+        stages, findings, msg = attribute(sf, payload, ref[0], msg, m, th, w.conventions)
     return Result(**base, verdict=verdict, metrics=m, thresholds=th, time_s=dt, message=msg,
                   passes=list(getattr(payload, "passes", []) or []),
                   work={k: int(v) for k, v in (getattr(payload, "work", None) or {}).items()},

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from conformance import golden
-from conformance.judging import attribution
+from conformance.judging import attribution, conventions
 from conformance.scene import load_scene, parse_scene
 from oracle.pipeline import render
 from oracle.scene import Frame
@@ -152,6 +152,10 @@ def test_without_reference_aovs_surface_errors_stay_unattributed_and_say_why():
     assert attribution.primary_stage(live) == "shading"
 
 
+#: The oracle's declaration (its vertex transform is float64): the candidates below are the oracle with a variant.
+ORACLE_CONV = conventions.parse({"vertex_precision": "float64"}, "oracle")
+
+
 def _as_candidate(frame: Frame) -> Frame:
     """What a candidate returns: color, depth and the coverage mask, no AOVs."""
     return Frame(color=frame.color, depth=frame.depth, aovs={"mask": frame.aovs["mask"]})
@@ -169,8 +173,15 @@ VARIANT_CASES = [
     ("envmap_latlong", {"environment.latlong": "azimuth_shift"}, "environment", "latlong_azimuth"),
     ("texture_minification_trilinear", {"texturing.pyramid": "decimation"}, "texture", "mip_decimation"),
     ("texture_magnification_nearest", {"texturing.coords": "half_texel"}, "texture", "half_texel"),
-    ("shadow_directional_exact", {"shadows.ray_offset": "none"}, "shadow", "shadow_0"),
+    ("shadow_directional_exact", {"shadows.ray_offset": "none"}, "shadow", "shadow_ray_no_offset"),
+    ("shadow_spot_map", {"shadows.light_matrix": "fov_halved"}, "shadow", "shadow_fov_halved"),
     ("sphere_blinn_phong", {"output.encoding": "srgb"}, "output", "srgb"),
+    ("sphere_blinn_phong", {"output.encoding": "gamma"}, "output", "gamma"),
+    ("near_plane_crossing", {"interpolation.clipped": "reversed"}, "interpolation", "clip_reversed"),
+    ("multiple_lights", {"lights.count": "missing:1"}, "shading", "light_missing"),
+    ("shading_gouraud", {"shading.frequency": "phong"}, "shading", "frequency_phong"),
+    ("shading_flat", {"shading.frequency": "phong"}, "shading", "frequency_phong"),
+    ("sphere_blinn_phong", {"shading.exponent": "offset:1"}, "shading", "exponent_offset"),
 ]
 
 
@@ -180,7 +191,8 @@ def test_a_renderer_differing_by_one_variant_is_attributed_to_that_variant(name,
     """The oracle with one stage's formula changed, judged as a candidate (no AOVs): the cause
     is named exactly, and it explains nearly all of the difference."""
     sf = load_scene(name)
-    fs = attribution.attribute(_as_candidate(render(sf.scene, variant=variant)), render(sf.scene), sf.scene)
+    fs = attribution.attribute(_as_candidate(render(sf.scene, variant=variant)), render(sf.scene), sf.scene,
+                               conv=ORACLE_CONV)
     assert fs and fs[0].stage == stage and fs[0].hypothesis == hypothesis, attribution.summary(fs)
     assert attribution.primary_stage(fs) == stage
     assert fs[0].pixels >= 0.9 * sum(f.pixels for f in fs)
@@ -194,7 +206,7 @@ def test_a_difference_below_the_default_tolerance_is_still_explained():
     test = _as_candidate(render(sf.scene, variant={"output.quantize": "unorm8"}))
     assert np.abs(test.color - ref.color).max() < attribution.COLOR_TOL
     assert attribution.attribute(test, ref, sf.scene, color_tol=attribution.COLOR_TOL) == []  # as fixed before
-    fs = attribution.attribute(test, ref, sf.scene)
+    fs = attribution.attribute(test, ref, sf.scene, conv=ORACLE_CONV)
     assert [f.hypothesis for f in fs] == ["unorm8"] and fs[0].stage == "output"
     assert "below attribution's default tolerance" in fs[0].message and fs[0].values["color_tol"] < 1e-3
 
@@ -227,7 +239,7 @@ RASTER_CASES = [
 def test_a_fill_rule_sample_pattern_or_resolve_variant_is_named(name, variant, stage, hypothesis):
     """Not "edges inclusive" nor "antialiasing differs": the rule the frame was drawn with."""
     sc = _slanted_intersection_msaa4() if name == "slanted" else load_scene(name).scene
-    fs = attribution.attribute(_as_candidate(render(sc, variant=variant)), render(sc), sc)
+    fs = attribution.attribute(_as_candidate(render(sc, variant=variant)), render(sc), sc, conv=ORACLE_CONV)
     assert [(f.stage, f.hypothesis) for f in fs] == [(stage, hypothesis)], attribution.summary(fs)
 
 
@@ -253,3 +265,81 @@ def test_a_bicubic_kernel_off_by_less_than_the_default_tolerance_is_named():
     fs = attribution.attribute(test, ref, sf.scene)
     assert [(f.stage, f.hypothesis) for f in fs] == [("texture", "bicubic_a")], attribution.summary(fs)
     assert "a = -0.75" in fs[0].message
+
+
+def _float32_positions(sc):
+    """The scene with its world-space vertex positions rounded to float32 (a renderer that
+    stores vertices in float32 after the model transform)."""
+    meshes = []
+    for m in sc.meshes:
+        p = np.c_[m.positions, np.ones(len(m.positions))] @ m.model.T
+        meshes.append(dataclasses.replace(m, positions=p[:, :3].astype(np.float32).astype(np.float64),
+                                          model=np.eye(4)))
+    return dataclasses.replace(sc, meshes=tuple(meshes))
+
+
+def test_float32_far_from_the_origin_gets_no_cause():
+    """At 1e6 float32 cannot place the cube's vertices to within 0.5 px (precision.ambiguity
+    says so): coverage, depth and colors move by rounding alone, so no fill rule, shared
+    edge, depth test or other stage is claimed; every pixel is unattributed, with the bound."""
+    sc = load_scene("far_from_origin").scene
+    ref = render(sc)
+    fs = attribution.attribute(_as_candidate(render(_float32_positions(sc))), ref, sc)
+    assert fs and all(f.stage == "unattributed" for f in fs), attribution.summary(fs)
+    assert fs[0].hypothesis == "vertex_precision" and "float32 vertex precision" in fs[0].message
+    text = " ".join(f.message for f in fs)
+    assert "top-left" not in text and "fill rule" not in text.replace("fill rules", "")
+    # declared float64, the same frame is a real geometry difference
+    fs64 = attribution.attribute(_as_candidate(render(_float32_positions(sc))), ref, sc, conv=ORACLE_CONV)
+    assert attribution.primary_stage(fs64) != "unattributed"
+
+
+def test_a_shared_edge_claim_needs_a_sample_on_the_edge():
+    """Ownership of a shared edge is claimed only where another fill rule changes the face id
+    (a sample exactly on the edge): a frame showing the neighbouring triangle one pixel off
+    the edge, by a shift of half the triangle pair, gets no top-left claim."""
+    sf = load_scene("transform_composition_2d")
+    ref = render(sf.scene)
+    rule = render(sf.scene, variant={"raster.fill_rule": "top_right"})
+    on_edge = rule.aovs["face_id"] != ref.aovs["face_id"]
+    assert on_edge.any()
+    color = np.array(ref.color, copy=True)
+    fid = ref.aovs["face_id"]
+    # pixels next to a shared edge but not on it, painted with the neighbour's color
+    nb = np.zeros_like(on_edge)
+    nb[1:, :] |= (fid[1:, :] != fid[:-1, :]) & (fid[:-1, :] >= 0) & (fid[1:, :] >= 0)
+    nb &= ~on_edge
+    rows, cols = np.nonzero(nb)
+    color[rows, cols] = ref.color[rows - 1, cols]
+    fs = attribution.attribute(Frame(color=color, depth=ref.depth, aovs={"mask": ref.aovs["mask"]}), ref, sf.scene,
+                               conv=ORACLE_CONV)
+    assert not any(f.hypothesis == "shared_edge_owner" for f in fs), attribution.summary(fs)
+
+
+def test_two_differences_at_once_are_both_named():
+    """sRGB-encoded output and Phong's lobe together: the encoding explains most pixels, and
+    the second pass names Phong's lobe on the highlight (the residual of the encoding)."""
+    sf = load_scene("sphere_blinn_phong")
+    both = {"shading.specular": "phong", "output.encoding": "srgb"}
+    fs = attribution.attribute(_as_candidate(render(sf.scene, variant=both)), render(sf.scene), sf.scene,
+                               conv=ORACLE_CONV)
+    assert [f.stage for f in fs] == ["output", "shading"], attribution.summary(fs)
+    assert fs[1].hypothesis == "srgb+phong_reflection" and "two differences at once" in fs[1].message
+
+
+def test_the_tolerance_comes_from_the_failing_check():
+    """A check with a 0.001 bar caught a difference of at most 0.0024 (an exponent off by one):
+    attribution works at that bar, not at its 0.01 default, and names the cause."""
+    assert attribution.check_tolerance({"max_abs": 0.008}, {"max_abs": {"max": 0.001}}) == 0.001
+    assert attribution.check_tolerance({"max_abs": 0.0005}, {"max_abs": {"max": 0.001}}) is None  # passed
+    assert attribution.check_tolerance({"ssim": 0.9}, {"ssim": {"min": 0.99, "max": None}}) is None
+    assert attribution.check_tolerance({"max_abs": 1.0}, {"max_abs": {"max": 0.05}}) is None  # the default is tighter
+    sf = load_scene("sphere_blinn_phong")
+    ref = render(sf.scene)
+    test = _as_candidate(render(sf.scene, variant={"shading.exponent": "offset:1"}))
+    d = float(np.abs(test.color - ref.color).max())
+    assert 0.001 < d < attribution.COLOR_TOL
+    tol = attribution.check_tolerance({"max_abs": d}, {"max_abs": {"max": 0.001}})
+    fs = attribution.attribute(test, ref, sf.scene, color_tol=tol, conv=ORACLE_CONV)
+    assert fs[0].hypothesis == "exponent_offset" and attribution.primary_stage(fs) == "shading"
+    assert fs[0].pixels == int(np.count_nonzero(np.abs(test.color - ref.color).max(axis=-1) > 0.001))

@@ -36,7 +36,9 @@ ownership.
     under MSAA, depth evaluated once at the pixel center (rendered whole, as above).
 ``interpolation``
     affine (screen-space) weights, perspective correction by w instead of 1/w, or the
-    weights permuted (``interpolation.perspective``).
+    weights permuted (``interpolation.perspective``); where the scene is clipped, the
+    attributes of clip-made vertices interpolated the wrong way along their edge
+    (``interpolation.clipped``).
 ``texture``
     the level of detail off by k (``texturing.lod = bias:k``, k in [-2, 2] by quarters,
     fitted per pixel, the median reported) or by the sum rule; no mipmaps, a decimated
@@ -46,19 +48,31 @@ ownership.
     a mirrored cube face, a shifted lat-long azimuth, a sphere map indexed in world space.
 ``shading``
     Phong's reflection vector, an unnormalized half vector, an unclamped Lambert term, the
-    exponent clamped to 128; the falloff exponent q of I / r^q (fitted per pixel on
-    0, 0.5, ..., 4) instead of 2; a reversed directional light; the specular gate toggled;
+    exponent clamped to 128 or off by one; a light left out or only the first k lights;
+    the falloff exponent q of I / r^q (fitted per pixel on 0, 0.5, ..., 4) instead of 2;
+    a reversed directional light; the specular gate toggled;
     face or unnormalized normals, or another shading frequency (flat, Gouraud, Phong); a
     missing ambient, diffuse or specular term; a global intensity scale.
 ``shadow``
-    per shadow-casting light, the visibility the test implies (fitted in [0, 1] from the
-    renders with that light fully visible and fully hidden) against the reference's:
+    the shadow stage's variants (a shadow map's field of view halved, no depth bias, PCF
+    ignored; shadow rays without the self-intersection offset), then, per shadow-casting
+    light, the visibility the test implies (fitted in [0, 1] from the renders with that
+    light fully visible and fully hidden) against the reference's:
     self-shadowing (acne) or light leaking (peter-panning).
 ``output``
     the whole frame sRGB- or gamma-encoded, quantized to 8 bits, or both (the output
     stage's variants applied to the reference's colors).
 ``unattributed``
     whatever no hypothesis explains, with its numbers.
+
+Before any of these, the pixels the renderer's declared vertex precision leaves undecided
+(:mod:`.support`: samples within the float32 rounding bound of an edge, or every pixel
+near triangles that precision cannot place to 0.5 px) are set aside as ``unattributed``
+with that bound: a coverage claim (fill rule, shared edge) is made only where the
+precision decides the sample, and a shared edge's owner only where another fill rule
+changes the face id (a sample exactly on the edge). After the surface stages, a second
+pass explains the residual of the best hypothesis (or of the output encoding found) by a
+second variant rendered together with it: two differences at once.
 
 A hypothesis explains a differing pixel when it predicts the test's color within half
 the color tolerance; hypotheses of the surface stages are tried together and claim
@@ -68,7 +82,8 @@ Findings come back largest first, the
 unattributed remainder last. When nothing differs beyond the default tolerance
 (:data:`COLOR_TOL`) but the colors do differ (a check with a tighter bar failed), the
 analysis is repeated at half the largest color difference (at least :data:`COLOR_FLOOR`),
-so that attribution's own tolerance does not hide what a check caught.
+so that attribution's own tolerance does not hide what a check caught; the runner passes
+the bar of the failing color check instead (:func:`check_tolerance`).
 """
 
 from __future__ import annotations
@@ -77,6 +92,7 @@ import numpy as np
 
 from conformance.judging.attribution.analysis import PRECISION, RAY_BUDGET, _Analysis
 from conformance.judging.attribution.findings import STAGES, Finding, primary_stage, stages, summary
+from conformance.judging.conventions import Conventions
 from oracle.scene import Frame, Scene
 
 #: A pixel differs when a color channel differs by more than this (linear RGB).
@@ -88,11 +104,27 @@ COLOR_FLOOR = 1e-6
 DEPTH_TOL = 1e-3
 
 __all__ = ["COLOR_FLOOR", "COLOR_TOL", "DEPTH_TOL", "PRECISION", "RAY_BUDGET", "STAGES", "Finding", "attribute",
-           "primary_stage", "stages", "summary"]
+           "check_tolerance", "primary_stage", "stages", "summary"]
+
+#: The color checks whose bar bounds a single pixel's difference.
+COLOR_BAR_METRICS = ("max_abs", "color_p99_abs")
+
+
+def check_tolerance(metrics: dict[str, float], thresholds: dict[str, dict]) -> float | None:
+    """Attribution's color tolerance for a failed pair: the smallest bar of a failing color
+    check (``max_abs`` or ``color_p99_abs``, at least :data:`COLOR_FLOOR`) when it is below
+    :data:`COLOR_TOL`, so that attribution sees every pixel the check counted; None (the
+    default tolerance, lowered automatically) when no color check failed."""
+    bars = [float(thresholds[k]["max"]) for k in COLOR_BAR_METRICS
+            if k in thresholds and thresholds[k].get("max") is not None and metrics.get(k) is not None
+            and not metrics[k] <= thresholds[k]["max"]]
+    if not bars or min(bars) >= COLOR_TOL:
+        return None
+    return max(COLOR_FLOOR, min(bars))
 
 
 def attribute(test: Frame, ref: Frame, scene: Scene, color_tol: float | None = None,
-              depth_tol: float = DEPTH_TOL) -> list[Finding]:
+              depth_tol: float = DEPTH_TOL, conv: Conventions | None = None) -> list[Finding]:
     """Which pipeline stage is wrong where ``test`` differs from ``ref`` (see the module doc).
 
     ``ref``: the oracle's frame of ``scene`` with its AOVs (a live
@@ -100,7 +132,9 @@ def attribute(test: Frame, ref: Frame, scene: Scene, color_tol: float | None = N
     depth analyses only). ``test``: the candidate's frame (color; depth and a ``mask`` AOV
     are used when present). ``color_tol``: a pixel differs beyond it; None is
     :data:`COLOR_TOL`, lowered automatically when nothing differs beyond it but the colors
-    do differ. Returns findings, largest first, ``unattributed`` last; an empty list when
+    do differ; :func:`check_tolerance` derives it from the failing checks. ``conv``: the
+    renderer's declared conventions (None: the defaults); pixels its vertex precision leaves
+    undecided get no cause (:mod:`.support`). Returns findings, largest first, ``unattributed`` last; an empty list when
     nothing differs beyond the tolerances.
     """
     if test.color.shape != ref.color.shape:
@@ -109,14 +143,14 @@ def attribute(test: Frame, ref: Frame, scene: Scene, color_tol: float | None = N
     ctol = COLOR_TOL if auto else color_tol
     if not (ctol > 0 and depth_tol > 0):
         raise ValueError("attribute: color_tol and depth_tol must be > 0")
-    found = _Analysis(test, ref, scene, float(ctol), float(depth_tol)).run()
+    found = _Analysis(test, ref, scene, float(ctol), float(depth_tol), conv).run()
     if found or not auto:
         return found
     d = float(np.max(np.abs(np.asarray(test.color, np.float64) - np.asarray(ref.color, np.float64)), initial=0.0))
     if not d > 2.0 * COLOR_FLOOR:
         return []
     low = max(COLOR_FLOOR, 0.5 * d)
-    found = _Analysis(test, ref, scene, low, float(depth_tol)).run()
+    found = _Analysis(test, ref, scene, low, float(depth_tol), conv).run()
     for f in found:
         f.message = (f"{f.message} (every color difference is below attribution's default tolerance "
                      f"{COLOR_TOL:g}; analysed at {low:.2g})")

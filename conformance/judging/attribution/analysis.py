@@ -11,8 +11,9 @@ from scipy import ndimage
 
 from conformance.judging import metrics
 from conformance.judging.attribution.findings import STAGES, Finding
+from conformance.judging.attribution.support import support
 from conformance.judging.attribution.surface import OFFSETS, SurfaceModel, at, pct
-from oracle.pipeline import registry, render, setup, world_triangles
+from oracle.pipeline import Variants, registry, render, setup, world_triangles
 from oracle.raster import parse_samples
 from oracle.scene import Frame, Scene
 from oracle.shadow import ray_triangle_hits
@@ -51,8 +52,9 @@ class _Analysis:
     """One attribution: the differing pixels of ``test`` against ``ref``, claimed by the
     analyses of :meth:`run` in order; each claim is a :class:`Finding`."""
 
-    def __init__(self, test: Frame, ref: Frame, scene: Scene, color_tol: float, depth_tol: float) -> None:
-        self.scene, self.ctol, self.dtol = scene, color_tol, depth_tol
+    def __init__(self, test: Frame, ref: Frame, scene: Scene, color_tol: float, depth_tol: float,
+                 conv=None) -> None:
+        self.scene, self.ctol, self.dtol, self.conv = scene, color_tol, depth_tol, conv
         self.t = np.asarray(test.color, dtype=np.float64)
         self.r = np.asarray(ref.color, dtype=np.float64)
         self.h, self.w = self.t.shape[:2]
@@ -82,6 +84,9 @@ class _Analysis:
         self.tried: list[str] = []
         self.geometry = False
         self.depth_nomatch = np.zeros((self.h, self.w), dtype=bool)
+        self._renders: dict[Variants, Frame] = {}
+        self.output_choice: dict | None = None
+        self.output_text = self.output_name = ""
 
     # ------------------------------------------------------------------ bookkeeping
     def claim(self, stage: str, hypothesis: str, mask: NDArray, message: Callable[[int], str],
@@ -100,6 +105,7 @@ class _Analysis:
     def run(self) -> list[Finding]:
         if self.ndiff == 0:
             return []
+        self._undecided()
         self._shift()
         self._output()
         self._raster_variants()
@@ -113,6 +119,27 @@ class _Analysis:
         rest = [f for f in self.findings if f.stage != "unattributed"]
         rest.sort(key=lambda f: -f.pixels)
         return rest + [f for f in self.findings if f.stage == "unattributed"]
+
+    def variant_frame(self, choice: dict) -> Frame:
+        """The oracle's render of the scene with ``choice`` (cached for this analysis)."""
+        v = Variants(choice)
+        if v not in self._renders:
+            self._renders[v] = render(self.scene, variants=v)
+        return self._renders[v]
+
+    def _undecided(self) -> None:
+        """Differing pixels the declared vertex precision leaves undecided (:mod:`.support`):
+        no stage is claimed there; they are reported as unattributed with the bound."""
+        sup = support(self.scene, self.conv)
+        m = self.remaining & sup.undecided
+        if not m.any():
+            return
+        self.remaining &= ~m
+        d = self.cdiff[m]
+        self.findings.append(Finding("unattributed", (
+            f"unattributed: {int(m.sum())} differing px ({pct(int(m.sum()), self.npx)} of the image; max color "
+            f"error {d.max():.3g}) are not decided by the declared vertex precision: {sup.note}"),
+            m, "vertex_precision", {"pixels": float(m.sum()), "max_color_error": float(d.max())}))
 
     # ------------------------------------------------------------------ coverage: shift
     def _shift(self) -> None:
@@ -179,6 +206,10 @@ class _Analysis:
         if best is None:
             return
         _, name, text, ok = best
+        self.output_choice = {"srgb": {"output.encoding": "srgb"}, "gamma": {"output.encoding": "gamma"},
+                              "unorm8": {"output.quantize": "unorm8"},
+                              "srgb8": {"output.encoding": "srgb", "output.quantize": "unorm8"}}[name]
+        self.output_text, self.output_name = text, name
         self.claim("output", name, ok, lambda n: (
             f"{text} explains {n} of the {self.ndiff} differing pixels ({pct(n, self.npx)} of the image): the "
             "frame must hold linear float colors"))
@@ -217,7 +248,7 @@ class _Analysis:
         for stage, name, text, choice in cands:
             if not self.remaining.any():
                 return
-            fr = render(self.scene, variant=choice)
+            fr = self.variant_frame(choice)
             p = np.asarray(fr.color, dtype=np.float64)
             same = np.abs(self.t - p).max(axis=-1) <= 0.5 * self.ctol
             changed = np.abs(p - self.r).max(axis=-1) > self.ctol
@@ -502,6 +533,13 @@ class _Analysis:
         if not cand.any():
             return
         f = self.fid
+        # a fill rule decides only samples exactly on an edge: those whose face another rule changes
+        on_edge = np.zeros(f.shape, dtype=bool)
+        for rule in ("top_right", "bottom_left"):
+            on_edge |= np.asarray(self.variant_frame({"raster.fill_rule": rule}).aovs["face_id"]) != f
+        cand &= on_edge
+        if not cand.any():
+            return
         pr = np.pad(self.r, ((1, 1), (1, 1), (0, 0)))
         pf = np.pad(f, 1, constant_values=-1)
         hit = np.zeros(f.shape, dtype=bool)
@@ -594,12 +632,16 @@ class _Analysis:
         def gain(err: NDArray) -> float:
             return float(np.mean(np.maximum(e0[todo] - np.where(np.isfinite(err[todo]), err[todo], np.inf), 0.0)))
 
+        residual = self.output_choice is not None  # the encoding explained the other pixels already
         if not singles:
             return
         self.tried.append("pairs of variants")
-        a = max(singles, key=lambda x: gain(x[4]))
-        if gain(a[4]) <= 0:
-            return
+        if residual:
+            a = ("output", self.output_name, self.output_text, self.output_choice, None)
+        else:
+            a = max(singles, key=lambda x: gain(x[4]))
+            if gain(a[4]) <= 0:
+                return
         free = todo | ~self.differs[surf.rows, surf.cols]  # a pair may not contradict the agreeing pixels
         best = None
         for b in singles:
@@ -619,7 +661,7 @@ class _Analysis:
         mask = np.zeros((self.h, self.w), dtype=bool)
         mask[surf.rows[ok], surf.cols[ok]] = True
         e_ok, r_ok = float(e0[ok].mean()), float(err[ok].mean())
-        self.claim(a[0], f"{a[1]}+{b[1]}", mask, lambda n: (
+        self.claim(b[0] if residual else a[0], f"{a[1]}+{b[1]}", mask, lambda n: (
             f"two differences at once: {a[2]} and {b[2]} together explain {n} px "
             f"(mean color error {e_ok:.3g} -> {r_ok:.2g})"), {"second_stage": float(STAGES.index(b[0]))})
 

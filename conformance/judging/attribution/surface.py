@@ -79,12 +79,16 @@ class SurfaceModel:
         offsets = np.cumsum([0] + [len(m.indices) for m in scene.meshes])
         self.mesh = np.searchsorted(offsets, fid, side="right") - 1
         self._cache: dict[Variants, NDArray] = {}
+        self.passes: list[str] = []
 
     def color(self, choice: Mapping[str, Any] | None = None) -> NDArray:
         """The oracle's color (n, 3) at the analysed pixels with the variant ``choice``."""
         v = Variants(choice)
         if v not in self._cache:
-            self._cache[v] = np.asarray(render(self.scene, variants=v).color, dtype=np.float64)[self.rows, self.cols]
+            fr = render(self.scene, variants=v)
+            if not v:
+                self.passes = list(fr.passes)
+            self._cache[v] = np.asarray(fr.color, dtype=np.float64)[self.rows, self.cols]
         return self._cache[v]
 
     def delta(self, choice: Mapping[str, Any]) -> Callable[[NDArray, NDArray], NDArray | None]:
@@ -117,6 +121,11 @@ class SurfaceModel:
         else:
             add("interpolation", "permuted", "interpolation", "barycentric weights applied to the wrong vertices "
                 "(cycled)", {"interpolation.perspective": "permuted"})
+        self.color()
+        if "clip" in self.passes:
+            add("interpolation", "clip_reversed", "interpolation", "the attributes of vertices made by clipping "
+                "interpolated the wrong way along the clipped edge (t and 1 - t swapped)",
+                {"interpolation.clipped": "reversed"})
         self._texture_hypotheses(used, ctol, add, hyps)
         self._environment_hypotheses(used, add)
         self._lighting_hypotheses(used, ctol, add, hyps)
@@ -189,6 +198,13 @@ class SurfaceModel:
         if any(m.shininess > 128 for m in lit):
             add("shading", "exponent_clamped", "specular lobe", "the specular exponent clamped to 128",
                 {"shading.exponent": "clamped:128"})
+        n_l = len(scene.lights)
+        for k in range(n_l if n_l > 1 else 0):
+            add("shading", "light_missing", "light count", f"light {k} ({type(scene.lights[k]).__name__}) left "
+                f"out: {n_l - 1} of the scene's {n_l} lights evaluated", {"lights.count": f"missing:{k}"})
+            if 1 <= k < n_l - 1:
+                add("shading", "light_count", "light count", f"only the first {k} of the scene's {n_l} lights "
+                    "evaluated (a light limit)", {"lights.count": f"first:{k}"})
         if any(not isinstance(light, DirectionalLight) for light in scene.lights):
             hyps.append(self._falloff_hypothesis(ctol))
         if any(isinstance(light, DirectionalLight) for light in scene.lights):
@@ -214,9 +230,25 @@ class SurfaceModel:
             add("shading", f"missing_{what}", "missing terms", f"the {what} term missing",
                 {"shading.terms": f"no_{what}"})
         hyps.append(self._scale_hypothesis())
+        self._shadow_variant_hypotheses(add)
         for j, light in enumerate(scene.lights):
             if light.shadow is not None:
                 hyps.append(self._shadow_hypothesis(j, light, ctol))
+
+    def _shadow_variant_hypotheses(self, add) -> None:
+        """The shadow stage's named variants, before the fitted visibility (a named cause wins a tie)."""
+        shadows = [light.shadow for light in self.scene.lights if light.shadow is not None]
+        if any(sh.method == "map" for sh in shadows):
+            add("shadow", "shadow_fov_halved", "shadow map", "the shadow map's field of view halved (points outside "
+                "it lit)", {"shadows.light_matrix": "fov_halved"})
+            add("shadow", "shadow_no_bias", "shadow map", "the shadow map compared without depth bias (self-shadowing, "
+                "shadow acne)", {"shadows.bias": "none"})
+        if any(sh.method == "map" and sh.pcf > 1 for sh in shadows):
+            add("shadow", "shadow_no_pcf", "shadow map", "the PCF kernel ignored (one comparison per point)",
+                {"shadows.pcf": "none"})
+        if any(sh.method == "ray" for sh in shadows):
+            add("shadow", "shadow_ray_no_offset", "shadow rays", "shadow rays started on the surface without the "
+                "self-intersection offset (they hit their own triangle)", {"shadows.ray_offset": "none"})
 
     # ----------------------------------------------------------------- fitted hypotheses
     def _family(self, stage: str, name: str, label: str, grid: list[float],
