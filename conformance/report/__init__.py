@@ -362,11 +362,13 @@ def build(out: Path) -> Path:
             other=other, warnings=warnings + [w for a in scene_assets for w in a.get("warnings", [])],
             security=security_notes(meta, results),
             n_failing=sum(1 for r in rows if r["failing"]), build_s=build_s,
-            speed=(out / "sweep" / "sweep.json").exists(), **_csp(env, "index.js"))
+            speed=(out / "sweep" / "sweep.json").exists(), power=power_published(), **_csp(env, "index.js"))
         (tmp / "index.html").write_text(html, encoding="utf-8")
         _speed_page(out, tmp, env)
-        if (tmp / "speed.html").exists():
-            os.replace(tmp / "speed.html", out / "speed.html")
+        _power_page(tmp, env)
+        for page in ("speed.html", "power.html"):
+            if (tmp / page).exists():
+                os.replace(tmp / page, out / page)
         for d in ("images", "scenes"):
             shutil.rmtree(out / d, ignore_errors=True)
             os.replace(tmp / d, out / d)
@@ -472,6 +474,28 @@ def _speed_page(out: Path, tmp: Path, env: Environment) -> None:
     html = env.get_template("speed.html").render(groups=groups, tables=tables, machine=json.dumps(machine),
                                                   **_csp(env, "speed.js"))
     (tmp / "speed.html").write_text(html, encoding="utf-8")
+
+
+def power_published() -> bool:
+    """Whether a power measurement ships with the suite (the index links ``power.html``)."""
+    from conformance.report import power
+
+    return power.JSON.is_file()
+
+
+def _power_page(tmp: Path, env: Environment) -> None:
+    """``power.html``: the suite's detection and right-stage rates per stage
+    (:mod:`conformance.report.power`), when a measurement is published."""
+    from conformance.report import power
+
+    doc = power.load()
+    if not doc:
+        return
+    rows = [{**r, "total": False} for r in doc.get("stages", [])] + [{"stage": "all", **doc["total"], "total": True}]
+    for r in rows:
+        r["detection"], r["right_stage"] = f"{r['detection']:.0%}", f"{r['right_stage']:.0%}"
+    html = env.get_template("power.html").render(rows=rows, mutants=doc.get("mutants", []), **_csp(env, "power.js"))
+    (tmp / "power.html").write_text(html, encoding="utf-8")
 
 
 def _time(t: Any) -> str:

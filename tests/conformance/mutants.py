@@ -70,6 +70,8 @@ class Mutant(Renderer):
 
     name: ClassVar[str] = "oracle"
     capabilities: ClassVar[frozenset[str]] = ORACLE_CAPABILITIES
+    #: The oracle's declaration (its vertex transform is float64), so judged and attributed as the oracle.
+    conventions: ClassVar[dict[str, str]] = dict(OracleRenderer.conventions or {})
     #: What is wrong, in one sentence.
     bug: ClassVar[str] = ""
     #: The pipeline stage :func:`conformance.judging.attribution.attribute` must name.
@@ -265,6 +267,15 @@ class PermutedBarycentrics(VariantMutant):
     variant = {"interpolation.perspective": "permuted"}
 
 
+class ClipReversedWeights(VariantMutant):
+    """The attributes of vertices made by clipping interpolated the wrong way along their edge."""
+
+    bug = "clip-made vertices' attributes interpolated from the wrong endpoint (t and 1 - t swapped)"
+    stage = "interpolation"
+    catches = ('near_plane_crossing',)
+    variant = {"interpolation.clipped": "reversed"}
+
+
 # ------------------------------------------------------------------------------- shading
 class PhongReflection(VariantMutant):
     """Phong's (r . v)^p instead of Blinn-Phong's (n . h)^p for the specular lobe."""
@@ -319,6 +330,24 @@ class UnclampedLambert(VariantMutant):
     stage = "shading"
     catches = ('sphere_blinn_phong',)
     variant = {"shading.diffuse": "unclamped"}
+
+
+class LightLeftOut(VariantMutant):
+    """The second light of the scene not evaluated (an off-by-one in the light loop)."""
+
+    bug = "a light left out (the light loop stops one short)"
+    stage = "shading"
+    catches = ('multiple_lights',)
+    variant = {"lights.count": "missing:1"}
+
+
+class GouraudLitPerFragment(VariantMutant):
+    """Gouraud materials lit per fragment (normals interpolated) instead of per vertex."""
+
+    bug = "per-fragment lighting for a Gouraud material"
+    stage = "shading"
+    catches = ('shading_gouraud',)
+    variant = {"shading.frequency": "phong"}
 
 
 # ------------------------------------------------------------------------------- texture
@@ -397,6 +426,15 @@ class LatlongAzimuthShift(VariantMutant):
     variant = {"environment.latlong": "azimuth_shift"}
 
 
+class SphereMapWorldSpace(VariantMutant):
+    """The sphere map indexed by the world-space reflection vector (the view rotation forgotten)."""
+
+    bug = "sphere map looked up in world space instead of eye space"
+    stage = "environment"
+    catches = ('envmap_sphere_map',)
+    variant = {"environment.sphere": "world_space"}
+
+
 # -------------------------------------------------------------------------------- shadow
 class ShadowNoBias(VariantMutant):
     """Shadow-map comparison without the depth bias (constant and slope both 0): acne."""
@@ -414,6 +452,24 @@ class ShadowRayNoOffset(VariantMutant):
     stage = "shadow"
     catches = ('shadow_directional_exact',)
     variant = {"shadows.ray_offset": "none"}
+
+
+class ShadowFovHalved(VariantMutant):
+    """The spot light's shadow map with half its field of view: points outside it are lit."""
+
+    bug = "shadow map with half the field of view"
+    stage = "shadow"
+    catches = ('shadow_spot_map',)
+    variant = {"shadows.light_matrix": "fov_halved"}
+
+
+class ShadowNoPcf(VariantMutant):
+    """The light's PCF kernel ignored: one depth comparison per point (hard edges)."""
+
+    bug = "PCF kernel ignored"
+    stage = "shadow"
+    catches = ('shadow_pcf',)
+    variant = {"shadows.pcf": "none"}
 
 
 # -------------------------------------------------------------------------------- output
@@ -435,17 +491,27 @@ class Unorm8Output(VariantMutant):
     variant = {"output.quantize": "unorm8"}
 
 
+class GammaOutput(VariantMutant):
+    """The frame encoded with a pure power law c^(1/2.2) instead of linear."""
+
+    bug = "gamma-encoded output (c^(1/2.2))"
+    stage = "output"
+    catches = ('sphere_blinn_phong',)
+    variant = {"output.encoding": "gamma"}
+
+
 #: Every mutant, in pipeline order (Clean, the control, is not one).
 MUTANTS: tuple[type[Mutant], ...] = (
     PixelCorner, NoTopLeftRule, MsaaAtCenter,
     RodriguesSign, ViewRotationTransposed, SdfUnionMax, NoNearClip,
     DepthGreater, DepthUnorm16, DepthAtPixelCenter,
-    AffineInterpolation, PerspectiveByW, PermutedBarycentrics,
+    AffineInterpolation, PerspectiveByW, PermutedBarycentrics, ClipReversedWeights,
     PhongReflection, NoFalloff, FlatNormals, NoSpecularGate, UnnormalizedHalfVector, UnclampedLambert,
+    LightLeftOut, GouraudLitPerFragment,
     LodBiasPlusOne, NoMipmaps, TextureVFlip, NearestMagnification, ClampWrap, MipDecimation,
-    MirroredCubeFace, LatlongAzimuthShift,
-    ShadowNoBias, ShadowRayNoOffset,
-    SrgbOutput, Unorm8Output,
+    MirroredCubeFace, LatlongAzimuthShift, SphereMapWorldSpace,
+    ShadowNoBias, ShadowRayNoOffset, ShadowFovHalved, ShadowNoPcf,
+    SrgbOutput, Unorm8Output, GammaOutput,
 )
 
 

@@ -343,3 +343,22 @@ def test_the_tolerance_comes_from_the_failing_check():
     fs = attribution.attribute(test, ref, sf.scene, color_tol=tol, conv=ORACLE_CONV)
     assert fs[0].hypothesis == "exponent_offset" and attribution.primary_stage(fs) == "shading"
     assert fs[0].pixels == int(np.count_nonzero(np.abs(test.color - ref.color).max(axis=-1) > 0.001))
+
+
+def test_the_real_renderers_known_failure_gets_no_false_claim(tmp_path):
+    """far_from_origin fails pyrender, Mitsuba and pygfx by design (float32 vertices at 1e6,
+    docs/RENDERERS.md): run through the runner, each one's attribution claims no stage
+    (a fill rule, a shared edge, a depth test were claimed before); every differing pixel
+    is unattributed, the float32 bound given."""
+    import io
+
+    from conformance import runner
+    from conformance.scene import select_scenes
+
+    res, _ = runner.run(select_scenes(["far_from_origin"]), ["pyrender", "mitsuba", "pygfx"], tmp_path, jobs=1,
+                        progress_stream=io.StringIO())
+    assert len(res) == 3
+    for r in res:
+        assert r.verdict == "fail", (r.renderer, r.verdict, r.message)
+        assert r.stages == ["unattributed"], (r.renderer, r.message)
+        assert "float32 vertex precision" in r.message and "top-left" not in r.message

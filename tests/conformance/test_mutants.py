@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import os
 import time
 
 import mutants as M
@@ -23,6 +24,7 @@ import pytest
 
 from conformance import golden, runner
 from conformance.judging import attribution
+from conformance.report import power
 from conformance.runner.loop import safe_name
 from conformance.scene import load_scene, scene_names, select_scenes
 from oracle.pipeline import render
@@ -60,17 +62,40 @@ def outcome(tmp_path_factory):
             frames[(r.scene, r.renderer)] = out / "frames" / safe_name(r.scene) / f"{safe_name(r.renderer)}.npz"
         scenefiles.update({sf.name: sf for sf in sfs})
     t_run = time.perf_counter() - t0
-    refs = {}
-    attributed = {}
+    return {"results": results, "frames": frames, "scenes": scenefiles, "t_run": t_run}
+
+
+def measure(outcome) -> dict:
+    """The suite's power per stage (what docs/POWER.md and the report publish): for each
+    stage, its mutants and how many are caught (verdict ``fail`` on a scene meant to catch
+    them), the failing (mutant, scene) pairs and how many the runner's attribution names
+    the right stage for (the stage claiming most pixels), and the pairs where it also
+    names a wrong stage (a false claim: any stage other than the right one and
+    ``unattributed``)."""
+    res = outcome["results"]
+    stages: dict[str, dict] = {}
+    problems = []
     for cls in M.MUTANTS:
-        for name in cls.catches + cls.proposed:
-            sf = scenefiles[name]
-            if name not in refs:
-                refs[name] = render(sf.scene)
-            test = golden.read_frame(frames[(name, M.spec(cls))])
-            attributed[(name, cls.__name__)] = attribution.attribute(test, refs[name], sf.scene)
-    return {"results": results, "frames": frames, "scenes": scenefiles, "refs": refs,
-            "findings": attributed, "t_run": t_run, "t_all": time.perf_counter() - t0}
+        spec = M.spec(cls)
+        row = stages.setdefault(cls.stage, {"mutants": 0, "caught": 0, "pairs": 0, "right": 0, "false_claims": 0})
+        row["mutants"] += 1
+        fails = [n for n in cls.catches + cls.proposed if res[(n, spec)].verdict == "fail"]
+        row["caught"] += any(n in cls.catches for n in fails)
+        for n in fails:
+            named = list(res[(n, spec)].stages)
+            row["pairs"] += 1
+            row["right"] += bool(named) and named[0] == cls.stage
+            wrong = [x for x in named if x not in (cls.stage, "unattributed")]
+            row["false_claims"] += bool(wrong)
+            if not named or named[0] != cls.stage or wrong:
+                problems.append(f"{cls.__name__} on {n}: stages {named}, expected {cls.stage}: {res[(n, spec)].message}")
+    order = [s for s in attribution.STAGES if s in stages]
+    rows = [{"stage": s, **stages[s], "detection": stages[s]["caught"] / stages[s]["mutants"],
+             "right_stage": stages[s]["right"] / stages[s]["pairs"] if stages[s]["pairs"] else 0.0} for s in order]
+    total = {k: sum(r[k] for r in rows) for k in ("mutants", "caught", "pairs", "right", "false_claims")}
+    total["detection"] = total["caught"] / total["mutants"]
+    total["right_stage"] = total["right"] / total["pairs"] if total["pairs"] else 0.0
+    return {"stages": rows, "total": total, "problems": problems}
 
 
 def test_clean_oracle_passes_every_scene(outcome):
@@ -89,49 +114,51 @@ def test_clean_oracle_passes_every_canonical_scene(tmp_path):
 
 def test_live_reference_equals_the_golden(outcome):
     """Attribution reads AOVs from a live render; its color must be the golden the pair was judged by."""
-    for name, ref in outcome["refs"].items():
-        g, why = golden.load_golden(outcome["scenes"][name])
+    for name, sf in outcome["scenes"].items():
+        g, why = golden.load_golden(sf)
         if g is not None:
-            np.testing.assert_array_equal(ref.color, g.color, err_msg=name)
+            np.testing.assert_array_equal(render(sf.scene).color, g.color, err_msg=name)
 
 
 def test_every_mutant_is_caught_and_attributed(outcome, capsys):
-    res, found = outcome["results"], outcome["findings"]
-    rows, caught, correct, tried, problems = [], 0, 0, 0, []
+    res = outcome["results"]
+    rows, problems = [], []
     for cls in M.MUTANTS:
         spec = M.spec(cls)
         verdicts = {n: res[(n, spec)].verdict for n in cls.catches}
         errors = {n: res[(n, spec)].message for n in cls.catches if res[(n, spec)].verdict == "error"}
         assert not errors, f"{cls.__name__}: {errors}"
         is_caught = any(v == "fail" for v in verdicts.values())
-        caught += is_caught
         if cls.hole and is_caught:
             problems.append(f"{cls.__name__} is now caught by "
                             f"{[n for n, v in verdicts.items() if v == 'fail']}: delete its `hole` note")
         if not cls.hole and not is_caught:
             problems.append(f"{cls.__name__} ({cls.bug}) is missed by {list(cls.catches)}")
         for n in cls.catches + cls.proposed:
-            fs = found[(n, cls.__name__)]
-            got = attribution.primary_stage(fs)
-            tried += 1
-            correct += got == cls.stage
-            if got != cls.stage:
-                problems.append(f"{cls.__name__} on {n}: attributed to {got}, expected {cls.stage}: "
-                                f"{attribution.summary(fs)}")
-            top = fs[0].message if fs else "(no difference)"
-            rows.append(f"  {cls.__name__:24s} {n:32s} {res[(n, spec)].verdict if (n, spec) in res else '-':5s}"
-                        f" -> {top[:160]}")
-    n_mut = len(M.MUTANTS)
-    holes = [c.__name__ for c in M.MUTANTS if c.hole]
-    claimed = n_mut - len(holes)
+            r = res[(n, spec)]
+            rows.append(f"  {cls.__name__:24s} {n:32s} {r.verdict:5s} -> {list(r.stages)} {r.message[:140]}")
+    m = measure(outcome)
     with capsys.disabled():
-        print(f"\nmutants: detection rate {caught}/{n_mut} = {caught / n_mut:.0%} "
-              f"({claimed - (n_mut - caught - len(holes))}/{claimed} of the mutants the suite claims to catch; "
-              f"known holes: {', '.join(holes) or 'none'}); attribution accuracy {correct}/{tried} = "
-              f"{correct / tried:.0%}; runs {outcome['t_run']:.0f} s, with attribution {outcome['t_all']:.0f} s")
+        print("\n" + power.table(m) + f"\nruns {outcome['t_run']:.0f} s")
         print("\n".join(rows))
-    assert not problems, "\n".join(problems)
-    assert correct == tried
+    assert not problems + m["problems"], "\n".join(problems + m["problems"])
+    for row in m["stages"]:  # the targets docs/POWER.md states
+        assert row["detection"] >= 0.95 and row["right_stage"] >= 0.9 and row["false_claims"] == 0, row
+    assert {r["stage"] for r in m["stages"]} >= power.EXERCISED, "a stage without mutants"
+    assert all(r["mutants"] >= 3 for r in m["stages"]), m["stages"]
+
+
+def test_the_published_power_is_the_measured_one(outcome):
+    """docs/POWER.md's table and the report's power page (conformance/report/power.json) say
+    what this run measures. ``GFX_ORACLE_WRITE_POWER=1`` rewrites both from the run."""
+    m = measure(outcome)
+    doc = {"stages": m["stages"], "total": m["total"],
+           "mutants": [{"name": c.__name__, "stage": c.stage, "bug": c.bug, "scenes": list(c.catches + c.proposed)}
+                       for c in M.MUTANTS]}
+    if os.environ.get("GFX_ORACLE_WRITE_POWER") == "1":
+        power.write(doc)
+    assert power.load() == doc, "the published power is stale: rerun with GFX_ORACLE_WRITE_POWER=1"
+    assert power.table(doc) in power.DOC.read_text(), "docs/POWER.md's table is stale"
 
 
 def test_hole_mutants_fail_the_proposed_checks_and_scenes(outcome):

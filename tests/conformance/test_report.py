@@ -345,6 +345,26 @@ def test_speed_page_from_a_sweep(tmp_path):
     assert 'href="speed.html"' in (tmp_path / "index.html").read_text()
 
 
+def test_power_page_shows_the_published_measurement(tmp_path):
+    """power.html: one row per stage of conformance/report/power.json (the measurement
+    test_mutants checks), with its rates, and the index links it."""
+    from conformance import report, runner
+    from conformance.report import power
+    from conformance.scene import select_scenes
+
+    doc = power.load()
+    assert doc and doc["stages"]
+    runner.run(select_scenes(["triangle_coverage"]), ["oracle"], tmp_path)
+    report.build(tmp_path)
+    page = unescape((tmp_path / "power.html").read_text())
+    for r in doc["stages"]:
+        row = (f"<td>{r['stage']}</td><td>{r['mutants']}</td><td>{r['caught']}</td>\n<td>{r['detection']:.0%}</td>"
+               f"<td>{r['pairs']}</td><td>{r['right']}</td><td>{r['right_stage']:.0%}</td>")
+        assert row in page, row
+    assert all(m["name"] in page for m in doc["mutants"])
+    assert 'href="power.html"' in (tmp_path / "index.html").read_text()
+
+
 REPORT_AFTER_FLIP = '''
 import sys
 from pathlib import Path

@@ -1,0 +1,1 @@
+// power.html has no behaviour: a static table.
