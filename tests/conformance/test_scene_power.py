@@ -80,9 +80,9 @@ def test_scene_fails_each_variant_it_catches_with_its_stage_named(name: str, var
     assert what == "golden", what
     slot, _, choice = variant.partition(":")
     frame = render(sf.scene, variant={slot: choice})
-    verdict, _, _, msg = judge.judge(sf, OUTSIDER, frame, ref)
+    verdict, m, th, msg = judge.judge(sf, OUTSIDER, frame, ref)
     assert verdict == "fail", f"{variant} passes {name}"
-    stages, _, explained = judge.attribute(sf, frame, ref, msg)
+    stages, _, explained = judge.attribute(sf, frame, ref, msg, m, th)  # as the runner does
     want = MISATTRIBUTED.get((name, variant), (stage_of(variant), ""))[0]
     assert stages and stages[0] == want, explained
 

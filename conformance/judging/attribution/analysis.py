@@ -131,6 +131,11 @@ class _Analysis:
         """Differing pixels the declared vertex precision leaves undecided (:mod:`.support`):
         no stage is claimed there; they are reported as unattributed with the bound."""
         sup = support(self.scene, self.conv)
+        if not (self.remaining & sup.undecided).any():
+            return
+        # a variant rendered whole that reproduces these pixels exactly is still named
+        self._raster_variants(sup.undecided, (("depth", "farthest_wins", "the depth test keeps the farthest "
+                                               "fragment (GREATER instead of LESS)", {"depth.test": "greater"}),))
         m = self.remaining & sup.undecided
         if not m.any():
             return
@@ -215,12 +220,15 @@ class _Analysis:
             "frame must hold linear float colors"))
 
     # ------------------------------------------------------------------ raster variants
-    def _raster_variants(self) -> None:
+    def _raster_variants(self, region: NDArray | None = None, extra: tuple = ()) -> None:
         """Rasterization and resolve variants rendered whole (another fill rule; under MSAA a
         mirrored or collapsed sample pattern, depth at the pixel center, a gamma-space resolve):
         one claims the differing pixels whose color (and coverage mask, when the test has one)
-        it reproduces, if it reproduces at least :data:`PRECISION` of the pixels it changes."""
-        cands = [("coverage", "fill_rule_inclusive", "no fill rule (edges inclusive)",
+        it reproduces, if it reproduces at least :data:`PRECISION` of the pixels it changes.
+        ``region``: claim only there (and count what is left to explain there); ``extra``:
+        more candidates ``(stage, name, text, choice)``."""
+        remaining = self.remaining if region is None else self.remaining & region
+        cands = [*extra, ("coverage", "fill_rule_inclusive", "no fill rule (edges inclusive)",
                   {"raster.fill_rule": "inclusive"}),
                  ("coverage", "fill_rule_top_right", "the top-right fill rule instead of top-left",
                   {"raster.fill_rule": "top_right"}),
@@ -246,7 +254,7 @@ class _Analysis:
         self.tried.append("fill rules, sample patterns and resolve")
         best = None
         for stage, name, text, choice in cands:
-            if not self.remaining.any():
+            if not remaining.any():
                 return
             fr = self.variant_frame(choice)
             p = np.asarray(fr.color, dtype=np.float64)
@@ -259,9 +267,9 @@ class _Analysis:
             if self.dt is not None and self.dr is not None:
                 same &= ~self._depth_differs(np.asarray(fr.depth, dtype=np.float64), self.dt)
                 changed |= self._depth_differs(np.asarray(fr.depth, dtype=np.float64), self.dr)
-            ok = self.remaining & same
+            ok = remaining & same
             n_ok, n_change = int(np.count_nonzero(ok)), int(np.count_nonzero(changed | ok))
-            if n_ok >= max(3, 0.5 * int(np.count_nonzero(self.remaining))) and n_ok >= PRECISION * n_change:
+            if n_ok >= max(3, 0.5 * int(np.count_nonzero(remaining))) and n_ok >= PRECISION * n_change:
                 if best is None or (n_ok, -n_change) > best[:2]:  # ties: the one changing least (the narrower)
                     best = (n_ok, -n_change, stage, name, text, ok)
         if best is not None:
