@@ -249,7 +249,8 @@ def test_two_differences_at_once_are_named_together():
     each other one and names the pair."""
     sf = load_scene("sphere_blinn_phong")
     variant = {"shading.specular": "phong", "lights.incident": "falloff:0"}
-    fs = attribution.attribute(_as_candidate(render(sf.scene, variant=variant)), render(sf.scene), sf.scene)
+    fs = attribution.attribute(_as_candidate(render(sf.scene, variant=variant)), render(sf.scene), sf.scene,
+                               conv=ORACLE_CONV)
     assert [(f.stage, f.hypothesis) for f in fs] == [("shading", "falloff=0+phong_reflection")], \
         attribution.summary(fs)
     assert "two differences at once" in fs[0].message
