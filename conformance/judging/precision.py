@@ -384,7 +384,9 @@ class Derived:
     bound (also added to the texture band's color tolerance); ``ambiguity``;
     ``taken_px``: ambiguous pixels whose coverage differs from the reference's;
     ``ssim_loss``: 1 - SSIM of the reference rounded to the format; ``clamped``: the
-    reference was clamped to the format's range; ``notes``: one line per change.
+    reference was clamped to the format's range; ``identical``: the frame equals the
+    reference (:func:`same_frame`), the ambiguity was not computed; ``notes``: one line
+    per change.
     """
 
     ref: Frame
@@ -394,7 +396,24 @@ class Derived:
     taken_px: int = 0
     ssim_loss: float = 0.0
     clamped: bool = False
+    identical: bool = False
     notes: list[str] = field(default_factory=list)
+
+
+def same_frame(frame: Frame, ref: Frame) -> bool:
+    """Whether ``frame`` equals ``ref`` exactly in what :func:`either_way` reads and writes:
+    color, depth (when both have one; either has none: only when neither has) and the
+    ``mask`` AOV. Then :func:`either_way` would return a reference equal to ``ref`` (every
+    pixel it takes is the same) and count 0 pixels, since the frame's coverage is the
+    reference's: the ambiguity changes no metric and need not be computed."""
+    if frame.color.shape != ref.color.shape or not np.array_equal(frame.color, ref.color):
+        return False
+    if (frame.depth is None) != (ref.depth is None):
+        return False
+    if frame.depth is not None and not np.array_equal(frame.depth, ref.depth):
+        return False
+    fm, rm = frame.aovs.get("mask"), ref.aovs.get("mask")
+    return (fm is None) == (rm is None) and (fm is None or np.array_equal(fm, rm))
 
 
 _AMBIGUITY: dict[Any, tuple[Any, Ambiguity]] = {}
@@ -408,7 +427,9 @@ def derive(frame: Frame, ref: Frame, ref_scene: Scene, conv: Conventions, mirror
     upside down, :class:`conformance.judging.conventions.MirroredCamera`, so the rows of
     the ambiguity are flipped back). ``key``: ``(scene, hashable)`` to cache the ambiguity
     under (it depends on the scene and the declaration only; kept while the same scene
-    object is judged)."""
+    object is judged). A frame equal to its reference (:func:`same_frame`, e.g. the
+    oracle's own) has no coverage difference to explain: the ambiguity is not computed,
+    ``ambiguity`` stays None and ``taken_px`` 0, which is what :func:`either_way` gives."""
     from conformance.judging.metrics import srgb_encode, ssim
 
     out = Derived(ref=ref)
@@ -422,7 +443,11 @@ def derive(frame: Frame, ref: Frame, ref_scene: Scene, conv: Conventions, mirror
         q = quantize(out.ref.color, conv.color_format)
         out.ssim_loss = max(0.0, 1.0 - ssim(srgb_encode(q), srgb_encode(out.ref.color)))
     kind, _ = parse_samples(ref_scene.samples)
-    if kind != "analytic":
+    if kind != "analytic" and same_frame(frame, out.ref):
+        out.identical = True
+        out.notes.append("the frame equals the reference in color, depth and mask: no coverage difference for "
+                         "the vertex-precision ambiguity to explain (not computed)")
+    elif kind != "analytic":
         ck = (id(key[0]), key[1]) if key is not None else None
         hit = _AMBIGUITY.get(ck) if ck is not None else None
         if hit is not None and hit[0] is key[0]:
@@ -466,8 +491,11 @@ def thresholds(th: dict[str, dict[str, Any]], d: Derived) -> dict[str, dict[str,
             t["source"] = f"{t['source']}; band widened by {d.step:.3g}: {d.step_source}"
         elif k == "coverage_diff_px" and d.ambiguity is not None and (d.ambiguity.samples or d.ambiguity.beyond):
             t["source"] = f"{t['source']}; {d.ambiguity.describe()}"
+        elif k == "coverage_diff_px" and d.identical:
+            t["source"] = (f"{t['source']}; the frame equals the reference: the vertex-precision ambiguity "
+                           "has nothing to explain (not computed)")
     return out
 
 
 __all__ = ["Ambiguity", "Derived", "WindowTriangles", "admissible", "ambiguity", "color_step", "derive",
-           "either_way", "gamma", "quantize", "srgb_decode", "thresholds", "window_triangles"]
+           "either_way", "gamma", "quantize", "same_frame", "srgb_decode", "thresholds", "window_triangles"]
