@@ -41,9 +41,21 @@ def table(doc: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def per_pipeline_stage(doc: dict[str, Any]) -> str:
+    """One line: how many mutants each stage of the pipeline (oracle.pipeline.variants.STAGES;
+    ``setup`` for the bugs before the pipeline) has."""
+    from oracle.pipeline.variants import STAGES as PIPELINE
+
+    count: dict[str, int] = {}
+    for m in doc.get("mutants", []):
+        count[m["pipeline_stage"]] = count.get(m["pipeline_stage"], 0) + 1
+    order = [s for s in ("setup", *PIPELINE) if s in count]
+    return "Mutants per pipeline stage: " + ", ".join(f"{s} {count[s]}" for s in order) + "."
+
+
 def write(doc: dict[str, Any], path: Path = JSON, md: Path = DOC) -> None:
     """Write the measurement to ``path`` and its table into ``md`` between the markers."""
     path.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
     text = md.read_text()
     a, b = text.index(BEGIN) + len(BEGIN), text.index(END)
-    md.write_text(text[:a] + "\n" + table(doc) + "\n" + text[b:])
+    md.write_text(text[:a] + "\n" + table(doc) + "\n\n" + per_pipeline_stage(doc) + "\n" + text[b:])

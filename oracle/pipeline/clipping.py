@@ -48,6 +48,29 @@ def clip_drop(tri: NDArray, planes: list[NDArray]) -> list[tuple[NDArray, NDArra
     return []
 
 
+@register("clipping.triangle", "first_piece")
+def clip_first_piece(tri: NDArray, planes: list[NDArray]) -> list[tuple[NDArray, NDArray]]:
+    """Only the first triangle of the clipped polygon's fan kept: a triangle clipped to a
+    quadrilateral loses its second half (the fan loop runs once)."""
+    return cam.clip_triangle(tri, planes)[:1]
+
+
+@register("clipping.triangle", "reversed_position")
+def clip_reversed_position(tri: NDArray, planes: list[NDArray]) -> list[tuple[NDArray, NDArray]]:
+    """Each vertex made by clipping placed with the intersection's parameter taken from the
+    other endpoint of its edge (``t v_a + (1 - t) v_b`` instead of ``(1 - t) v_a + t v_b``):
+    the clipped piece's new corners land off the clip plane, position and attributes alike."""
+    out = []
+    for _c, w in cam.clip_triangle(tri, planes):
+        w = np.array(w, dtype=np.float64, copy=True)
+        for row in w:
+            nz = np.nonzero(row)[0]
+            if len(nz) == 2:
+                row[nz] = row[nz[::-1]]
+        out.append((w @ tri, w))
+    return out
+
+
 def clip(scene: Scene, clips: list[NDArray], passes: list[str], variants: Variants | None = None) -> Primitives:
     """The scene's triangles as :class:`Primitives`: unclipped faces as they are, and the
     pieces of those crossing a plane of :func:`clip_planes`."""

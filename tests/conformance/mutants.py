@@ -209,6 +209,24 @@ class NoNearClip(VariantMutant):
     variant = {"clipping.triangle": "drop"}
 
 
+class ClipFirstPieceOnly(VariantMutant):
+    """A triangle clipped to a quadrilateral keeps only the first triangle of its fan."""
+
+    bug = "clipped polygon fanned into one triangle only"
+    stage = "geometry"
+    catches = ('near_plane_crossing',)
+    variant = {"clipping.triangle": "first_piece"}
+
+
+class ClipReversedPosition(VariantMutant):
+    """Clip-made vertices placed with the intersection parameter from the wrong endpoint."""
+
+    bug = "clip-made vertices placed from the wrong endpoint (t and 1 - t swapped)"
+    stage = "geometry"
+    catches = ('near_plane_crossing',)
+    variant = {"clipping.triangle": "reversed_position"}
+
+
 # --------------------------------------------------------------------------------- depth
 class DepthGreater(VariantMutant):
     """Depth test GREATER instead of LESS: the farthest surface wins."""
@@ -350,6 +368,24 @@ class GouraudLitPerFragment(VariantMutant):
     variant = {"shading.frequency": "phong"}
 
 
+class ReversedDirectionalLight(VariantMutant):
+    """A directional light's direction taken as pointing toward the light."""
+
+    bug = "directional light direction reversed"
+    stage = "shading"
+    catches = ('shadow_directional_map',)
+    variant = {"lights.incident": "reversed_directional"}
+
+
+class LinearFalloff(VariantMutant):
+    """Point and spot lights falling off as I / r instead of I / r^2."""
+
+    bug = "1/r falloff instead of 1/r^2"
+    stage = "shading"
+    catches = ('light_falloff',)
+    variant = {"lights.incident": "falloff:1"}
+
+
 # ------------------------------------------------------------------------------- texture
 class LodBiasPlusOne(VariantMutant):
     """The level of detail one too coarse (lambda + 1: a factor-2 error in rho)."""
@@ -472,6 +508,34 @@ class ShadowNoPcf(VariantMutant):
     variant = {"shadows.pcf": "none"}
 
 
+# ------------------------------------------------------------------------------- resolve
+class GammaResolveMsaa(VariantMutant):
+    """MSAA samples resolved in gamma space: mean(c^2.2)^(1/2.2) instead of the linear mean."""
+
+    bug = "MSAA resolve in gamma space"
+    stage = "coverage"
+    catches = ('jaggies_msaa4',)
+    variant = {"resolve.average": "gamma"}
+
+
+class GammaResolveSsaa(VariantMutant):
+    """Supersamples resolved in gamma space."""
+
+    bug = "SSAA resolve in gamma space"
+    stage = "coverage"
+    catches = ('jaggies_ssaa4',)
+    variant = {"resolve.average": "gamma"}
+
+
+class DepthResolveAverage(VariantMutant):
+    """MSAA depth resolved by averaging the samples (uncovered ones as the far plane)."""
+
+    bug = "MSAA depth resolved by averaging"
+    stage = "depth"
+    catches = ('sphere_msaa4',)
+    variant = {"resolve.depth": "average"}
+
+
 # -------------------------------------------------------------------------------- output
 class SrgbOutput(VariantMutant):
     """The frame sRGB-encoded instead of linear."""
@@ -503,14 +567,15 @@ class GammaOutput(VariantMutant):
 #: Every mutant, in pipeline order (Clean, the control, is not one).
 MUTANTS: tuple[type[Mutant], ...] = (
     PixelCorner, NoTopLeftRule, MsaaAtCenter,
-    RodriguesSign, ViewRotationTransposed, SdfUnionMax, NoNearClip,
+    RodriguesSign, ViewRotationTransposed, SdfUnionMax, NoNearClip, ClipFirstPieceOnly, ClipReversedPosition,
     DepthGreater, DepthUnorm16, DepthAtPixelCenter,
     AffineInterpolation, PerspectiveByW, PermutedBarycentrics, ClipReversedWeights,
     PhongReflection, NoFalloff, FlatNormals, NoSpecularGate, UnnormalizedHalfVector, UnclampedLambert,
-    LightLeftOut, GouraudLitPerFragment,
+    LightLeftOut, GouraudLitPerFragment, ReversedDirectionalLight, LinearFalloff,
     LodBiasPlusOne, NoMipmaps, TextureVFlip, NearestMagnification, ClampWrap, MipDecimation,
     MirroredCubeFace, LatlongAzimuthShift, SphereMapWorldSpace,
     ShadowNoBias, ShadowRayNoOffset, ShadowFovHalved, ShadowNoPcf,
+    GammaResolveMsaa, GammaResolveSsaa, DepthResolveAverage,
     SrgbOutput, Unorm8Output, GammaOutput,
 )
 

@@ -153,12 +153,28 @@ def test_the_published_power_is_the_measured_one(outcome):
     what this run measures. ``GFX_ORACLE_WRITE_POWER=1`` rewrites both from the run."""
     m = measure(outcome)
     doc = {"stages": m["stages"], "total": m["total"],
-           "mutants": [{"name": c.__name__, "stage": c.stage, "bug": c.bug, "scenes": list(c.catches + c.proposed)}
-                       for c in M.MUTANTS]}
+           "mutants": [{"name": c.__name__, "stage": c.stage, "pipeline_stage": pipeline_stage(c), "bug": c.bug,
+                        "scenes": list(c.catches + c.proposed)} for c in M.MUTANTS]}
     if os.environ.get("GFX_ORACLE_WRITE_POWER") == "1":
         power.write(doc)
     assert power.load() == doc, "the published power is stale: rerun with GFX_ORACLE_WRITE_POWER=1"
     assert power.table(doc) in power.DOC.read_text(), "docs/POWER.md's table is stale"
+    assert power.per_pipeline_stage(doc) in power.DOC.read_text(), "docs/POWER.md's per-stage count is stale"
+
+
+def pipeline_stage(cls: type) -> str:
+    """The pipeline stage a mutant's bug is in: its variant's slot's stage, ``setup`` for the
+    bugs before the pipeline (scene loading, the camera's matrices)."""
+    variant = getattr(cls, "variant", None)
+    return next(iter(variant)).split(".")[0] if variant else "setup"
+
+
+def test_every_pipeline_stage_has_three_mutants():
+    """At least three mutants in each stage of the pipeline (oracle.pipeline.variants.STAGES)."""
+    from oracle.pipeline.variants import STAGES as PIPELINE
+
+    count = {s: sum(pipeline_stage(c) == s for c in M.MUTANTS) for s in PIPELINE}
+    assert all(n >= 3 for n in count.values()), count
 
 
 def test_hole_mutants_fail_the_proposed_checks_and_scenes(outcome):

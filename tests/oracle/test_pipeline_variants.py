@@ -89,6 +89,8 @@ def _turned_camera(sf):
 #: For each variant (slot, name): the canonical scene that shows it, or a function of it.
 SHOWN_BY = {
     ("clipping.triangle", "drop"): "near_plane_crossing",
+    ("clipping.triangle", "first_piece"): "near_plane_crossing",
+    ("clipping.triangle", "reversed_position"): "near_plane_crossing",
     ("interpolation.clipped", "reversed"): "near_plane_crossing",
     ("raster.sample_positions", "mirrored"): "jaggies_msaa4",
     ("raster.sample_positions", "center"): "jaggies_msaa4",

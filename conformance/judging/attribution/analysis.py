@@ -86,6 +86,7 @@ class _Analysis:
         self.depth_nomatch = np.zeros((self.h, self.w), dtype=bool)
         self._renders: dict[Variants, Frame] = {}
         self.output_choice: dict | None = None
+        self.ref_passes = list(ref.passes or [])
         self.output_text = self.output_name = ""
 
     # ------------------------------------------------------------------ bookkeeping
@@ -236,6 +237,13 @@ class _Analysis:
                   {"raster.fill_rule": "bottom_left"})]
         cands += [("depth", f"depth_{f}", f"a {f} depth buffer (depths closer than its step tie)",
                    {"depth.format": f}) for f in ("unorm16", "unorm24")]
+        if "clip" in self.ref_passes:  # triangles were clipped: the clipper's own bugs
+            cands += [("geometry", "clip_drop", "triangles crossing a clip plane dropped instead of clipped",
+                       {"clipping.triangle": "drop"}),
+                      ("geometry", "clip_first_piece", "a clipped polygon fanned into its first triangle only",
+                       {"clipping.triangle": "first_piece"}),
+                      ("geometry", "clip_reversed_position", "vertices made by clipping placed from the wrong "
+                       "endpoint of their edge (t and 1 - t swapped)", {"clipping.triangle": "reversed_position"})]
         if self.kind == "msaa" and self.n_samples > 1:
             cands += [("coverage", "samples_mirrored", "the sample pattern mirrored vertically (y down instead of up)",
                        {"raster.sample_positions": "mirrored"}),
@@ -272,6 +280,8 @@ class _Analysis:
             if n_ok >= max(3, 0.5 * int(np.count_nonzero(remaining))) and n_ok >= PRECISION * n_change:
                 if best is None or (n_ok, -n_change) > best[:2]:  # ties: the one changing least (the narrower)
                     best = (n_ok, -n_change, stage, name, text, ok)
+                elif (n_ok, -n_change) == best[:2] and stage == best[2] and np.array_equal(ok, best[5]):
+                    best = (*best[:4], f"{best[4]}, or {text} (the same pixels)", ok)  # indistinguishable here
         if best is not None:
             _, _, stage, name, text, ok = best
             self.claim(stage, name, ok, lambda n: (
