@@ -1,7 +1,8 @@
 """Static HTML reports: ``index.html`` (the scene x renderer matrix) and one page per scene.
 
 ``build(out)`` reads ``out/results.jsonl``, ``out/run.json`` and the frames the runner
-saved under ``out/frames/<scene>/<renderer>.npz`` and writes ``out/index.html``,
+saved under ``out/frames/<scene>/<renderer>.npz`` (and a pair's own reference,
+``<renderer>.reference.npz``, where it was judged against one) and writes ``out/index.html``,
 ``out/scenes/<scene>.html`` and ``out/images/<scene>/*.png|svg``. The folder is
 self-contained and publishable as is: relative links only, no external resources (a
 Content-Security-Policy forbids them and any script but the report's own, by hash).
@@ -396,6 +397,7 @@ def _write_scene_pages(pages: Path, scenes: list[str], renderers: list[str], cel
                 "vclass": _vclass(r.get("verdict")), "message": str(r.get("message") or ""),
                 "time": _time(r.get("time_s")), "passes": [str(p) for p in (r.get("passes") or [])],
                 "reference": str(r.get("reference") or ""), "rows": check_rows(r),
+                "reference_frame": str(r.get("reference_frame") or ""),
                 "flags": [str(f) for f in (r.get("flags") or [])], "expectation": str(r.get("expectation") or ""),
                 "judged": str(r.get("judged") or ""),
                 "attempts": r["attempts"] if isinstance(r.get("attempts"), int) else 1, **e})
@@ -524,7 +526,7 @@ def _code_digest() -> str:
 def _job_key(job: dict, code: str) -> str:
     """What one scene's images depend on: the scene, its slug, the results lines of its
     pairs (without :data:`VOLATILE_FIELDS`), the bytes of every frame file the drawing
-    reads (its golden and each pair's frame) and the drawing code."""
+    reads (its golden, each pair's frame and own reference) and the drawing code."""
     from conformance.report import assets
 
     h = hashlib.sha256(code.encode())
@@ -534,6 +536,9 @@ def _job_key(job: dict, code: str) -> str:
     out = Path(job["out"])
     for bases in [["golden"], *(fb for _, _, fb, _ in job["pairs"])]:
         p = assets._frame_path(out, job["scene"], bases)
+        h.update(b"-" if p is None else hashlib.sha256(p.read_bytes()).digest())
+    for _, _, _, r in job["pairs"]:  # each pair's own reference, where it has one
+        p = assets.own_reference_path(out, r.get("reference_frame")) if r.get("reference_frame") else None
         h.update(b"-" if p is None else hashlib.sha256(p.read_bytes()).digest())
     return h.hexdigest()
 

@@ -1,6 +1,9 @@
 """The images of one scene page (run in worker processes by :func:`conformance.report.build`).
 
-Per renderer with a saved frame: its image, the error heat map ``|renderer - golden|``,
+Each pair is compared with the reference it was judged against: the scene's golden, or,
+when its result names a ``reference_frame`` (a live oracle render for the renderer's
+declared conventions, ``frames/<scene>/<renderer>.reference.npz``), that frame.
+Per renderer with a saved frame: its image, the error heat map ``|renderer - reference|``,
 the FLIP map (:func:`conformance.judging.metrics.flip`, LDR on sRGB), the dEQP-style coverage
 error mask (:func:`conformance.judging.metrics.coverage_compare`), a relative depth error map when
 the scene checks depth, and for aliasing scenes the aliasing residual; per aliasing scene
@@ -48,6 +51,19 @@ def _frame_path(out: Path, scene: str, file_bases: list[str]) -> Path | None:
             except (OSError, ValueError):
                 continue
     return None
+
+
+def own_reference_path(out: Path, rel: Any) -> Path | None:
+    """The file a result's ``reference_frame`` names (relative to the output folder), if it
+    is a file inside ``frames/`` (results are not trusted to hold safe paths)."""
+    if not isinstance(rel, str) or not rel.endswith(".npz"):
+        return None
+    try:
+        base = (out / "frames").resolve()
+        p = (out / rel).resolve()
+        return p if base in p.parents and p.is_file() else None
+    except (OSError, ValueError):
+        return None
 
 
 def _coverage_classes(img: np.ndarray) -> np.ndarray:
@@ -179,7 +195,8 @@ def _scene(sc: _Scene, job: dict, res: dict) -> None:
             entry["notes"].append(f"the frame could not be read: {type(fr).__name__}: {fr}")
             continue
         try:
-            _pair(sc, spec, rs, r, fr, ref, ae.get(spec), floor, curves, entry, res)
+            pref = _pair_reference(sc, r, ref, entry)
+            _pair(sc, spec, rs, r, fr, pref, ae.get(spec), floor, curves, entry, res)
         except Exception as e:  # noqa: BLE001
             entry["notes"].append(f"the report could not draw this pair: {type(e).__name__}: {e}")
             sc.warnings.append(f"{job['scene']} x {spec}: images not drawn ({type(e).__name__}: {e})")
@@ -195,6 +212,23 @@ def _scene(sc: _Scene, job: dict, res: dict) -> None:
                                     "margin": _margin(c[3], floor.ae_db)} for c in curves]}
 
 
+def _pair_reference(sc: _Scene, r: dict, golden_frame, entry: dict) -> tuple[Any, bool]:
+    """(the frame a pair's images compare with, whether it is the pair's own reference)."""
+    rel = r.get("reference_frame")
+    if not rel:
+        return golden_frame, False
+    p = own_reference_path(sc.out, rel)
+    why = "is not a file inside frames/"
+    if p is not None:
+        try:
+            return _read(p), True
+        except Exception as e:  # noqa: BLE001
+            why = f"could not be read ({type(e).__name__}: {e})"
+    entry["notes"].append(f"the reference this pair was judged against ({rel}) {why}: its images compare with "
+                          "the golden instead")
+    return golden_frame, False
+
+
 def _margin(ae_db: float, floor_db: float) -> str:
     if ae_db == -math.inf:
         return "no residual (identical up to a linear filter)"
@@ -202,43 +236,63 @@ def _margin(ae_db: float, floor_db: float) -> str:
     return f"{d:+.1f} dB vs floor: " + ("alias-free (within 3 dB)" if d <= 3.0 else "aliasing above the floor")
 
 
-def _pair(sc: _Scene, spec: str, rs: str, r: dict, fr, ref, a, floor, curves, entry: dict, res: dict) -> None:
+def _reference_figure(sc: _Scene, spec: str, rs: str, r: dict, fr, ref, own: bool, entry: dict,
+                      res: dict) -> tuple[Any, str, dict | None]:
+    """(the frame to compare with or None, its name in captions, its figure) of one pair:
+    the golden's, or the pair's own reference drawn beside its render."""
+    if not own:
+        return ref, "golden", res["golden"]
+    if ref.color.shape[:2] != fr.color.shape[:2]:
+        entry["notes"].append("the pair's own reference has another size than its frame: not compared")
+        return None, "its reference", res["golden"]
+    fig = sc.fig("golden", f"{rs}_reference.png", im.srgb8(im.reduce(ref.color, sc.k)), f"reference of {spec}",
+                 f"the reference {spec} was judged against: {r.get('reference') or 'a live oracle render'}, sRGB")
+    return ref, "its reference", fig
+
+
+def _pair(sc: _Scene, spec: str, rs: str, r: dict, fr, pref: tuple[Any, bool], a, floor, curves, entry: dict,
+          res: dict) -> None:
+    """The figures of one pair, each against ``pref``: (its reference frame, whether that is
+    the pair's own reference rather than the golden)."""
     from conformance.judging import metrics
 
     k = sc.k
+    ref, own = pref
     if (fr.color.shape[1], fr.color.shape[0]) != sc.size:
         entry["notes"].append(f"frame is {fr.color.shape[1]}x{fr.color.shape[0]}, the scene is "
                               f"{sc.size[0]}x{sc.size[1]}: not compared")
         return
+    ref, against, ref_fig = _reference_figure(sc, spec, rs, r, fr, ref, own, entry, res)
     render = sc.fig("render", f"{rs}.png", im.srgb8(im.reduce(fr.color, k)), f"{spec} image", f"{spec}, sRGB",
-                    swap=res["golden"]["src"] if res["golden"] else None)
+                    swap=ref_fig["src"] if ref_fig else None)
     res["strip"].append({**render, "label": spec})
     figs = {"render": render}
     if ref is None:
         entry["figures"] = [render]
         return
-    figs["golden"] = {**res["golden"], "swap": render["src"]}
+    figs["golden"] = {**ref_fig, "swap": render["src"]}
 
-    # error heat map: max over channels of |renderer - golden|, linear
+    # error heat map: max over channels of |renderer - reference|, linear
     diff = np.abs(fr.color.astype(np.float64) - ref.color.astype(np.float64)).max(axis=-1)
     diff = np.where(np.isfinite(diff), diff, np.inf)
     fin = diff[np.isfinite(diff)]
     vmax = float(fin.max()) if fin.size else 0.0
     n_bad = int(np.count_nonzero(diff > 0))
-    cap = (f"|{spec} \u2212 golden|, max over R, G, B (linear): black 0 \u2192 yellow {_fmt(vmax)}; "
-           f"{n_bad} of {diff.size} pixels differ" if vmax > 0 else "identical to the golden (all zero)")
+    cap = (f"|{spec} \u2212 {against}|, max over R, G, B (linear): black 0 \u2192 yellow {_fmt(vmax)}; "
+           f"{n_bad} of {diff.size} pixels differ" if vmax > 0
+           else f"identical to the {against.split()[-1]} (all zero)")
     figs["heat"] = sc.fig("heat", f"{rs}_err.png", im.false_color(im.reduce(diff, k, "max"), vmax, "inferno"),
                           "error heat map", cap,
                           bar={"cmap": "inferno", "lo": "0", "hi": _fmt(vmax)} if vmax > 0 else None)
 
-    # coverage error mask (dEQP colors); partial pixels: the golden's fractional sample coverage
+    # coverage error mask (dEQP colors); partial pixels: the reference's fractional sample coverage
     try:
         ref_mask = np.asarray(ref.aovs.get("mask"), dtype=np.float64)
         partial = (ref_mask > 0) & (ref_mask < 1)
         cc = metrics.coverage_compare(metrics.coverage(fr), metrics.coverage(ref), partial)
         cls = im.reduce(_coverage_classes(cc.error_image), k, "max")
         figs["mask"] = sc.fig("mask", f"{rs}_mask.png", _COVERAGE_PALETTE[cls], "coverage error mask",
-                              f"coverage vs golden: {cc.missing} missing, {cc.unexpected} unexpected, "
+                              f"coverage vs {against}: {cc.missing} missing, {cc.unexpected} unexpected, "
                               f"{cc.edge_tolerated} edge", legend=im.COVERAGE_LEGEND,
                               bad=cc.missing + cc.unexpected + cc.edge_tolerated)
     except Exception as e:  # noqa: BLE001
@@ -265,8 +319,9 @@ def _pair(sc: _Scene, spec: str, rs: str, r: dict, fr, ref, a, floor, curves, en
         rel[both] = np.abs(d[both] - dr[both]) / np.maximum(np.abs(dr[both]), 1e-30)
         dmax = float(rel.max()) if rel.size else 0.0
         figs["depth"] = sc.fig("depth", f"{rs}_depth.png", im.false_color(im.reduce(rel, k, "max"), dmax, "inferno"),
-                               "relative depth error", f"|d \u2212 d_golden| / d_golden where both cover: black 0 "
-                               f"\u2192 yellow {_fmt(dmax)}", bar={"cmap": "inferno", "lo": "0", "hi": _fmt(dmax)})
+                               "relative depth error", f"|d \u2212 d_ref| / d_ref ({against}) where both cover: "
+                               f"black 0 \u2192 yellow {_fmt(dmax)}",
+                               bar={"cmap": "inferno", "lo": "0", "hi": _fmt(dmax)})
 
     # aliasing residual (AE of this renderer against the golden)
     if isinstance(a, Exception):

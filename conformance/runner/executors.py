@@ -10,7 +10,7 @@ from concurrent.futures import Executor, as_completed
 from pathlib import Path
 
 from conformance.judging.conventions import ConventionsError
-from conformance.runner.loop import render_and_judge, safe_name, worker_info
+from conformance.runner.loop import reference_file, render_and_judge, safe_name, worker_info
 from conformance.runner.record import Result
 from conformance.runner.worker import Worker
 from conformance.scene import SceneFile
@@ -46,8 +46,11 @@ def release_workers() -> int:
     return len(ws)
 
 
-def remote_pair(spec: str, sf: SceneFile, ref: tuple[Frame, str], timeout: float) -> tuple[Result, bytes | None, dict]:
-    """One pair where an executor runs it: ``(result, frame npz bytes or None, worker info)``.
+def remote_pair(spec: str, sf: SceneFile, ref: tuple[Frame, str],
+                timeout: float) -> tuple[Result, bytes | None, dict, bytes | None]:
+    """One pair where an executor runs it: ``(result, frame npz bytes or None, worker info,
+    npz bytes of the pair's own reference or None)`` (the last when the result names a
+    ``reference_frame``: a live reference for the renderer's declared conventions).
 
     Judged exactly as :func:`run` judges locally (:func:`_pair`), on a Worker from this
     process's pool (started on first use, restarted after a crash or timeout).
@@ -63,11 +66,13 @@ def remote_pair(spec: str, sf: SceneFile, ref: tuple[Frame, str], timeout: float
             res = render_and_judge(w, spec, sf, ref, Path(d), timeout)
             f = Path(d) / "frames" / safe_name(sf.name) / f"{safe_name(spec)}.npz"
             data = f.read_bytes() if f.exists() else None
+            g = Path(d) / res.reference_frame if res.reference_frame else None
+            ref_data = g.read_bytes() if g is not None and g.is_file() else None
         info = worker_info(w)
     finally:
         with _POOL_LOCK:
             _POOL.setdefault(spec, []).append(w)
-    return res, data, info
+    return res, data, info, ref_data
 
 
 def run_on_executor(executor: Executor, todo: list, refs: dict, out: Path, timeout: float, emit, infos: dict) -> None:
@@ -75,7 +80,7 @@ def run_on_executor(executor: Executor, todo: list, refs: dict, out: Path, timeo
     for fut in as_completed(futures):
         sf, spec = futures[fut]
         try:
-            res, data, info = fut.result()
+            res, data, info, ref_data = fut.result()
         except ConventionsError:  # a renderer's declaration is invalid: a usage error, stop
             for f in futures:
                 f.cancel()
@@ -83,10 +88,15 @@ def run_on_executor(executor: Executor, todo: list, refs: dict, out: Path, timeo
         except Exception as e:  # noqa: BLE001 - the task itself failed (a lost executor worker, say)
             res, data, info = Result(scene=sf.name, renderer=spec, verdict="error", reference=refs[sf.name][1],
                                      message=f"executor task failed: {type(e).__name__}: {e}"), None, None
+            ref_data = None
         if data is not None:
             d = out / "frames" / safe_name(sf.name)
             d.mkdir(parents=True, exist_ok=True)
             (d / f"{safe_name(spec)}.npz").write_bytes(data)
+        if ref_data is not None:
+            g = out / reference_file(sf.name, spec)
+            g.parent.mkdir(parents=True, exist_ok=True)
+            g.write_bytes(ref_data)
         if info is not None:
             infos.setdefault(spec, info)
         emit(res)

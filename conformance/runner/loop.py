@@ -28,6 +28,8 @@ import time
 from concurrent.futures import Executor, ThreadPoolExecutor
 from pathlib import Path
 
+import numpy as np
+
 from conformance import golden
 from conformance.judging.conventions import ConventionsError
 from conformance.judging.judge import attribute, check_frame, judge, reference, reference_for
@@ -60,13 +62,37 @@ def safe_name(name: str) -> str:
     """A file-name-safe form of a scene or renderer name (no separators, no ``..``).
 
     A name that is already safe is kept as is; any other gets a short hash of the full
-    name appended, so two names never share a folder (``x y`` and ``x_y`` differ).
+    name appended, so two names never share a folder (``x y`` and ``x_y`` differ). A name
+    ending in :data:`REFERENCE_SUFFIX` is hashed too, so that no renderer's frame file is
+    another renderer's reference file (:func:`reference_file`).
     """
     s = "".join(ch if (ch.isascii() and ch.isalnum()) or ch in "-_." else "_" for ch in name)
-    if s == name and s and len(s) <= 80 and ".." not in s and not s.startswith("."):
+    if (s == name and s and len(s) <= 80 and ".." not in s and not s.startswith(".")
+            and not s.endswith(REFERENCE_SUFFIX)):
         return s
     s = s.replace("..", "__").lstrip(".")[:60] or "_"
     return f"{s}-{hashlib.sha256(name.encode()).hexdigest()[:10]}"
+
+
+#: What :func:`reference_file` appends to a renderer's safe name.
+REFERENCE_SUFFIX = ".reference"
+
+
+def reference_file(scene: str, renderer: str) -> str:
+    """Where, relative to the output folder, the runner saves the reference a pair was
+    judged against when it is not the scene's golden (a live oracle render for the
+    renderer's declared conventions, :func:`conformance.judging.judge.reference_for`):
+    ``frames/<scene>/<renderer>.reference.npz``, both names in :func:`safe_name` form."""
+    return f"frames/{safe_name(scene)}/{safe_name(renderer)}{REFERENCE_SUFFIX}.npz"
+
+
+def save_reference(out: Path, scene: str, renderer: str, frame: Frame) -> str:
+    """Save a pair's own reference frame (:func:`reference_file`); its relative path."""
+    rel = reference_file(scene, renderer)
+    p = out / rel
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_bytes(golden.frame_bytes(frame))
+    return rel
 
 
 def save_frame(out: Path, scene: str, renderer: str, frame: Frame | None) -> None:
@@ -391,6 +417,15 @@ def _error_verdict(message: str) -> str:
     return "error"
 
 
+def _same_frame(a: Frame, b: Frame) -> bool:
+    """Whether two frames hold the same color, depth and mask (the same object, or equal)."""
+    if a is b:
+        return True
+    depth = (a.depth is None) == (b.depth is None) and (a.depth is None or np.array_equal(a.depth, b.depth))
+    return bool(depth and np.array_equal(a.color, b.color)
+                and np.array_equal(a.aovs.get("mask"), b.aovs.get("mask")))
+
+
 def render_and_judge(w: Worker, spec: str, sf: SceneFile, ref: tuple[Frame, str], out: Path,
                      timeout: float) -> Result:
     base = {"scene": sf.name, "renderer": spec, "reference": ref[1]}
@@ -412,7 +447,10 @@ def render_and_judge(w: Worker, spec: str, sf: SceneFile, ref: tuple[Frame, str]
         return Result(**base, verdict="error", message=why, time_s=dt)
     save_frame(out, sf.name, spec, payload)
     try:
-        ref = reference_for(sf, ref, w.conventions)
+        own = reference_for(sf, ref, w.conventions)
+        if not _same_frame(own[0], ref[0]):  # judged against its own reference: the report compares with it
+            base["reference_frame"] = save_reference(out, sf.name, spec, own[0])
+        ref = own
         base["reference"] = ref[1]
         verdict, m, th, msg = judge(sf, w.name, payload, ref[0], w.conventions)
     except Exception as e:  # noqa: BLE001 - a frame the metrics cannot judge is the renderer's error

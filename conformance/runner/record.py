@@ -91,6 +91,10 @@ class Result:
     time_s: float | None = None
     message: str = ""
     reference: str = ""
+    #: When the pair was judged against a reference other than the scene's golden (a live
+    #: render for the renderer's declared conventions): that frame's file, relative to the
+    #: output folder (``frames/<scene>/<renderer>.reference.npz``); the report compares with it.
+    reference_frame: str = ""
     passes: list[str] = field(default_factory=list)
     work: dict[str, int] = field(default_factory=dict)
     #: For a fail: the pipeline stages the difference is attributed to, most pixels first
@@ -142,8 +146,8 @@ class Result:
 #: Types a results record's fields must have (what :func:`check_record` enforces).
 _TYPES: dict[str, tuple[type, ...]] = {
     "scene": (str,), "renderer": (str,), "verdict": (str,), "metrics": (dict,), "thresholds": (dict,),
-    "time_s": (int, float, type(None)), "message": (str,), "reference": (str,), "passes": (list,),
-    "work": (dict,), "stages": (list,), "findings": (list,), "judged": (str,), "expectation": (str,),
+    "time_s": (int, float, type(None)), "message": (str,), "reference": (str,), "reference_frame": (str,),
+    "passes": (list,), "work": (dict,), "stages": (list,), "findings": (list,), "judged": (str,), "expectation": (str,),
     "attempts": (int,), "scene_hash": (str,), "config_hash": (str,), "seq": (int,), "mac": (str,), "flags": (list,),
 }
 

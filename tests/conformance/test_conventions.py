@@ -246,6 +246,53 @@ def test_a_gl_convention_renderer_passes_coverage_without_flipping(tmp_path):
         assert r.verdict == "fail" and r.metrics["coverage_diff_px"] > 0, name
     assert res[("sphere_msaa4", undeclared)].metrics["coverage_diff_px"] > 0
     assert res[("triangle_coverage", undeclared)].verdict == "pass"  # float32 by default: the tie is allowed
+    _the_report_compares_with_the_reference_judged_against(tmp_path, res, gl, undeclared)
+
+
+def _report_mask(out: Path, scene: str, spec: str) -> tuple[tuple[int, int, int], int]:
+    """(missing, unexpected, edge) in the coverage mask caption of a pair's section of the
+    scene page, and the number of that mask image's pixels in the dEQP error colors
+    (yellow edge, blue unexpected, red missing)."""
+    import re
+
+    from PIL import Image
+
+    from conformance.report import slug
+
+    page = (out / "scenes" / f"{scene}.html").read_text()
+    section = page.split(f'id="r-{slug(spec)}"')[1].split("</section>")[0]
+    m = re.search(r"coverage vs [a-z ]+: (\d+) missing, (\d+) unexpected, (\d+) edge", section)
+    img = np.asarray(Image.open(out / "images" / scene / f"{slug(spec)}_mask.png").convert("RGB")).reshape(-1, 3)
+    bad = [(255, 255, 0), (0, 0, 255), (255, 0, 0)]
+    return tuple(int(x) for x in m.groups()), int(sum(np.all(img == c, axis=1).sum() for c in bad))
+
+
+def _the_report_compares_with_the_reference_judged_against(out: Path, res: dict, gl: str, undeclared: str) -> None:
+    """A bottom-left renderer's msaa4 pairs were judged against a live mirrored reference:
+    the runner saved it beside the frame, and the report's images compare with it (no
+    differing pixel), while the same frames against the golden differ on the edges."""
+    from conformance import golden
+    from conformance.judging import metrics
+
+    for name in MSAA4:
+        r = res[(name, gl)]
+        # beside the renderer's own frame, named as it is: frames/<scene>/<renderer>.reference.npz
+        assert r.reference_frame.startswith(f"frames/{name}/") and r.reference_frame.endswith(".reference.npz")
+        own = out / r.reference_frame.removesuffix(".reference.npz")
+        assert (out / r.reference_frame).is_file() and own.with_name(own.name + ".npz").is_file()
+        assert not res[(name, undeclared)].reference_frame  # judged against the golden
+        counts, px = _report_mask(out, name, gl)
+        assert counts == (0, 0, 0) and px == 0, (name, counts, px)
+        frame = golden.read_frame(own.with_name(own.name + ".npz"))
+        g = golden.read_frame(out / "frames" / name / "golden.npz")
+        partial = (g.aovs["mask"] > 0) & (g.aovs["mask"] < 1)
+        cc = metrics.coverage_compare(metrics.coverage(frame), metrics.coverage(g), partial)
+        assert cc.missing + cc.unexpected + cc.edge_tolerated > 0, name  # what the golden would have shown
+        counts, px = _report_mask(out, name, undeclared)  # the same rasterizer, compared with the golden
+        assert sum(counts) > 0 and px > 0, (name, counts)
+    page = (out / "scenes" / "jaggies_msaa4.html").read_text()
+    assert "judged against: live oracle render (origin bottom-left" in page
+    assert "judged against: golden" in page  # the undeclared renderer's row
 
 
 def test_declaring_float64_makes_the_float32_tie_a_failure():

@@ -155,8 +155,8 @@ def test_dask_executor_gives_the_same_results_as_the_local_run(tmp_path):
     except ImportError as e:  # a failure under CONFORMANCE_STRICT=1, as every missing part
         require(False, f"dask.distributed: pip install 'gfx-oracle[dask]' ({e})")
 
-    scenes = select_scenes(["triangle_coverage", "cube_depth"])
-    specs = ["oracle", "candidates:CrashesOnCube"]
+    scenes = select_scenes(["triangle_coverage", "cube_depth", "jaggies_msaa4"])
+    specs = ["oracle", "candidates:CrashesOnCube", "gl_candidate:GLWindowRaster"]
     local, _ = runner.run(scenes, specs, tmp_path / "local", timeout=60)
     with dask.config.set({"distributed.worker.daemon": True}), distributed.LocalCluster(
             n_workers=1, threads_per_worker=2, processes=True, host="127.0.0.1", dashboard_address=None) as cluster:
@@ -168,14 +168,18 @@ def test_dask_executor_gives_the_same_results_as_the_local_run(tmp_path):
     a, b = _by_pair(local), _by_pair(remote)
     assert a.keys() == b.keys()
     for k in a:
-        assert (a[k].verdict, a[k].metrics, a[k].thresholds, a[k].reference) == \
-            (b[k].verdict, b[k].metrics, b[k].thresholds, b[k].reference), k
+        assert (a[k].verdict, a[k].metrics, a[k].thresholds, a[k].reference, a[k].reference_frame) == \
+            (b[k].verdict, b[k].metrics, b[k].thresholds, b[k].reference, b[k].reference_frame), k
     assert b[("cube_depth", "candidates:CrashesOnCube")].verdict == "crash"
     assert "crashed" in b[("cube_depth", "candidates:CrashesOnCube")].message
     assert b[("triangle_coverage", "oracle")].verdict == "pass"
     assert meta["renderers"]["oracle"]["available"]
     lines = (tmp_path / "dask" / "results.jsonl").read_text().splitlines()
-    assert len(lines) == 4
+    assert len(lines) == 9
+    # a bottom-left renderer's own reference comes back from the executor with its frame
+    own = b[("jaggies_msaa4", "gl_candidate:GLWindowRaster")].reference_frame
+    assert own.endswith(".reference.npz")
+    assert (tmp_path / "dask" / own).read_bytes() == (tmp_path / "local" / own).read_bytes()
     for sc in ("triangle_coverage", "cube_depth"):
         assert (tmp_path / "dask" / "frames" / sc / "oracle.npz").read_bytes() == \
             (tmp_path / "local" / "frames" / sc / "oracle.npz").read_bytes()
