@@ -366,7 +366,9 @@ def parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_list)
     sp = sub.add_parser("run", help="render scenes with renderers and write a report")
     sp.add_argument("--renderer", default="oracle",
-                    help="comma-separated: oracle, pyrender, mitsuba, pygfx, package.module:Class")
+                    help="comma-separated: oracle, pyrender, mitsuba, pygfx, an installed entry-point "
+                         "name, package.module:Class or cmd:<command line> (README, \"Testing your own "
+                         "renderer\")")
     sp.add_argument("--scene", action="append",
                     help="name, glob or path to a .toml (repeatable); '!GLOB' removes scenes")
     sp.add_argument("--out", default="reports/latest")
