@@ -542,41 +542,71 @@ def _clamped_axes(jx: NDArray, jy: NDArray, max_aniso: float) -> tuple[NDArray, 
 # --------------------------------------------------------------------- the check
 
 
-def band(scene: Scene, color: NDArray, *, test_mask: NDArray | None = None,
-         settings: BandSettings | None = None, affine: tuple[NDArray, NDArray, Frame] | None = None
-         ) -> BandResult:
-    """The admissible color interval of every textured pixel of ``scene`` and where
-    ``color`` (H, W, 3, linear) leaves it. ``test_mask``: the tested frame's coverage
-    (pixels it does not cover are not checked). ``affine``: :func:`shading_affine` of the
-    scene, if already computed. Raises :class:`BandNotApplicable` outside the scope."""
-    st = settings or BandSettings()
-    tex = scene_texture(scene)
-    if tex is None:
-        raise BandNotApplicable(f"scene {scene.name!r} has no texture")
-    kind, n_s = parse_samples(scene.samples)
-    if n_s != 1:
-        raise BandNotApplicable(f"scene {scene.name!r}: samples {scene.samples!r}; the band check needs "
-                                "one sample per pixel at its center (the uv AOV is per pixel)")
-    if tex.mag_filter not in ("nearest", "linear"):
-        raise BandNotApplicable(f"texture {tex.name!r}: mag_filter {tex.mag_filter!r} has negative lobes; "
-                                "the band check covers nearest and linear")
-    a_img, b_img, f0 = affine if affine is not None else shading_affine(scene)
-    uv, duv = f0.aovs.get("uv"), f0.aovs.get("duv")
-    col = np.asarray(color, dtype=np.float64)
-    if uv is None or duv is None:
-        raise BandNotApplicable(f"scene {scene.name!r}: the oracle frame has no uv AOV")
-    if col.shape != a_img.shape:
-        raise ValueError(f"color: expected shape {a_img.shape}, got {col.shape}")
+@dataclass
+class _Boxes:
+    """What :func:`band` computes without the tested color: the checked pixels, their
+    lambda interval and the texel-space boxes (``boxes``, with the hull for anisotropic
+    and EWA textures; ``iso``: the isotropic ones alone)."""
+
+    checked: NDArray[np.bool_]
+    rr: NDArray[np.int64]
+    cc: NDArray[np.int64]
+    lam_lo: NDArray[np.float64]
+    lam_hi: NDArray[np.float64]
+    boxes: Boxes
+    iso: Boxes
+    kind: str
+
+
+#: Per Scene object (weakly) and band settings: its derivative candidates and lambda
+#: interval, and the boxes of each set of checked pixels met (a run judges each scene
+#: with several renderers; the boxes do not depend on the tested color, and the color
+#: tolerances apply after them).
+_BOX_CACHE: dict[tuple, tuple[weakref.ref, tuple, list[_Boxes]]] = {}
+_BOX_CACHE_SETS = 4
+
+
+def _geometry_key(st: BandSettings) -> tuple:
+    """The settings the boxes depend on (all but the color tolerances)."""
+    return tuple((f.name, getattr(st, f.name)) for f in dataclasses.fields(st)
+                 if f.name not in ("color_abs", "color_rel"))
+
+
+def _lambda_terms(scene: Scene, tex: Texture, uv: NDArray, duv: NDArray, st: BandSettings) -> tuple:
+    """Derivative candidates and lambda interval per pixel: ``(xc, yc, lam_lo, lam_hi)``."""
+    h0, w0 = tex.image.shape[:2]
+    xc, yc = derivative_candidates(uv, duv, st.neighbor_derivatives)
+    lam_lo, lam_hi = lod_interval(xc, yc, (w0, h0), tex.lod_bias, st.lod_slack)
+    return xc, yc, lam_lo, lam_hi
+
+
+def _boxes(scene: Scene, tex: Texture, st: BandSettings, f0: Frame, b_img: NDArray,
+           test_mask: NDArray | None, cache: bool) -> _Boxes:
+    """The frame-independent part of :func:`band` (``cache``: reuse it for the same Scene
+    object, settings and checked pixels, as computed before)."""
+    uv, duv = f0.aovs["uv"], f0.aovs["duv"]
+    key = (id(scene), _geometry_key(st))
+    hit = _BOX_CACHE.get(key) if cache else None
+    if hit is not None and hit[0]() is scene:
+        terms, sets = hit[1], hit[2]
+    else:
+        terms, sets = _lambda_terms(scene, tex, uv, duv, st), []
+        if cache:
+            for k in [k for k, (ref, _, _) in _BOX_CACHE.items() if ref() is None]:
+                del _BOX_CACHE[k]
+            _BOX_CACHE[key] = (weakref.ref(scene), terms, sets)
+    xc, yc, lam_lo, lam_hi = terms
     # the texture must reach the pixel: B > 0 on some channel (not another mesh's uv, a bump
     # map's or a solid texture's, and not an unlit black or unlit-by-any-light surface)
     checked = ((f0.aovs["mask"] >= 1.0) & np.all(np.isfinite(uv), axis=-1) & np.all(np.isfinite(duv), axis=-1)
                & np.any(b_img > 0, axis=-1))
     if test_mask is not None:
         checked &= np.asarray(test_mask) > 0
-    h0, w0 = tex.image.shape[:2]
-    xc, yc = derivative_candidates(uv, duv, st.neighbor_derivatives)
-    lam_lo, lam_hi = lod_interval(xc, yc, (w0, h0), tex.lod_bias, st.lod_slack)
     checked &= ~np.isnan(lam_lo) & ~np.isnan(lam_hi)
+    for known in sets:
+        if np.array_equal(known.checked, checked):
+            return known
+    h0, w0 = tex.image.shape[:2]
     rr, cc = np.nonzero(checked)
     s, t = uv[rr, cc, 0], uv[rr, cc, 1]
     xs, ys = xc[rr, cc], yc[rr, cc]  # (n, K, 2)
@@ -597,6 +627,45 @@ def band(scene: Scene, color: NDArray, *, test_mask: NDArray | None = None,
                            slack_px)
         if hull is not None:
             boxes.append(hull)
+    out = _Boxes(checked, rr, cc, lam_lo, lam_hi, boxes, iso_boxes, kind_name)
+    if cache:
+        if len(sets) >= _BOX_CACHE_SETS:
+            sets.pop(0)
+        sets.append(out)
+    return out
+
+
+def band(scene: Scene, color: NDArray, *, test_mask: NDArray | None = None,
+         settings: BandSettings | None = None, affine: tuple[NDArray, NDArray, Frame] | None = None,
+         cache: bool = False) -> BandResult:
+    """The admissible color interval of every textured pixel of ``scene`` and where
+    ``color`` (H, W, 3, linear) leaves it. ``test_mask``: the tested frame's coverage
+    (pixels it does not cover are not checked). ``affine``: :func:`shading_affine` of the
+    scene, if already computed. ``cache``: keep and reuse the work that does not depend
+    on ``color`` (the lambda interval and the texel boxes) for this Scene object, these
+    settings and the same checked pixels. Raises :class:`BandNotApplicable` outside the
+    scope."""
+    st = settings or BandSettings()
+    tex = scene_texture(scene)
+    if tex is None:
+        raise BandNotApplicable(f"scene {scene.name!r} has no texture")
+    kind, n_s = parse_samples(scene.samples)
+    if n_s != 1:
+        raise BandNotApplicable(f"scene {scene.name!r}: samples {scene.samples!r}; the band check needs "
+                                "one sample per pixel at its center (the uv AOV is per pixel)")
+    if tex.mag_filter not in ("nearest", "linear"):
+        raise BandNotApplicable(f"texture {tex.name!r}: mag_filter {tex.mag_filter!r} has negative lobes; "
+                                "the band check covers nearest and linear")
+    a_img, b_img, f0 = affine if affine is not None else shading_affine(scene)
+    uv, duv = f0.aovs.get("uv"), f0.aovs.get("duv")
+    col = np.asarray(color, dtype=np.float64)
+    if uv is None or duv is None:
+        raise BandNotApplicable(f"scene {scene.name!r}: the oracle frame has no uv AOV")
+    if col.shape != a_img.shape:
+        raise ValueError(f"color: expected shape {a_img.shape}, got {col.shape}")
+    bx = _boxes(scene, tex, st, f0, b_img, test_mask, cache)
+    checked, rr, cc, lam_lo, lam_hi = bx.checked, bx.rr, bx.cc, bx.lam_lo, bx.lam_hi
+    boxes, iso_boxes, kind_name = bx.boxes, bx.iso, bx.kind
     a, b = a_img[rr, cc], b_img[rr, cc]
     v = col[rr, cc]
 
@@ -609,8 +678,8 @@ def band(scene: Scene, color: NDArray, *, test_mask: NDArray | None = None,
 
     def distance(bx: Boxes) -> tuple[NDArray, NDArray, NDArray]:
         """Per pixel: how far v is from the nearest box (max over channels), and the hull."""
-        dist = np.full(s.size, np.inf)
-        h_lo, h_hi = np.full((s.size, 3), np.inf), np.full((s.size, 3), -np.inf)
+        dist = np.full(rr.size, np.inf)
+        h_lo, h_hi = np.full((rr.size, 3), np.inf), np.full((rr.size, 3), -np.inf)
         for lo_t, hi_t, valid in bx:
             c_lo, c_hi = to_color(lo_t, hi_t)
             d = np.maximum(np.maximum(c_lo - v, v - c_hi), 0.0).max(axis=1)
@@ -632,7 +701,7 @@ def band(scene: Scene, color: NDArray, *, test_mask: NDArray | None = None,
     if kind_name != "isotropic":
         outside_iso = np.zeros(shape, bool)
         outside_iso[rr, cc] = distance(iso_boxes)[0] > 0
-    return BandResult(lo=lo_img, hi=hi_img, checked=checked, outside=outside, excess=excess,
+    return BandResult(lo=lo_img, hi=hi_img, checked=checked.copy(), outside=outside, excess=excess,
                       kind=kind_name, lod_lo=np.where(checked, lam_lo, np.nan),
                       lod_hi=np.where(checked, lam_hi, np.nan), outside_iso=outside_iso, color=col)
 
@@ -706,7 +775,7 @@ def band_metrics(scene: Scene, frame: Frame, settings: BandSettings | None = Non
         if tex.mag_filter not in ("nearest", "linear"):
             raise BandNotApplicable(f"texture {tex.name!r}: mag_filter {tex.mag_filter!r} is not checked")
         res = band(scene, frame.color, test_mask=frame.aovs.get("mask"), settings=settings,
-                   affine=_affine_cached(scene))
+                   affine=_affine_cached(scene), cache=True)
     except BandNotApplicable as e:
         return {}, str(e)
     return res.metrics(), ""

@@ -68,3 +68,29 @@ def test_a_float32_gl_frame_whose_coverage_differs_is_judged_in_full(monkeypatch
         full = judge(sf, "gl-window", frame, ref, conv)
     assert quick[1]["coverage_either_way_px"] == 1  # the float32 tie, explained by the ambiguity
     assert quick[:2] == full[:2] and quick[2] == full[2]
+
+
+@pytest.mark.parametrize("name", ["texture_minification_anisotropic", "texture_magnification_bilinear"])
+def test_the_band_boxes_reused_across_frames_give_the_full_computation(name):
+    from conformance.judging import texture_band as TB
+
+    scene = load_scene(name).scene
+    own = render(scene)
+    off = own.color.copy()
+    off[::3] *= np.float32(1.05)  # a frame off the band on some rows
+    mask = np.array(own.aovs["mask"], copy=True)
+    mask[:, : mask.shape[1] // 2] = 0.0  # a frame covering half of it: other checked pixels
+    wide = TB.BandSettings(color_abs=1e-2)  # other color tolerance, same boxes
+    frames = [(own.color, own.aovs["mask"], None), (off, own.aovs["mask"], None), (off, mask, None),
+              (off, own.aovs["mask"], wide), (own.color, mask, wide)]
+    affine = TB.shading_affine(scene)
+    for color, m, st in frames:
+        cached = TB.band(scene, color, test_mask=m, settings=st, affine=affine, cache=True)
+        full = TB.band(scene, color, test_mask=m, settings=st, affine=affine, cache=False)
+        assert cached.metrics() == full.metrics()
+        for a, b in [(cached.lo, full.lo), (cached.hi, full.hi), (cached.excess, full.excess),
+                     (cached.checked, full.checked), (cached.lod_lo, full.lod_lo)]:
+            np.testing.assert_array_equal(a, b)
+    hit = TB._BOX_CACHE[(id(scene), TB._geometry_key(TB.BandSettings()))]
+    assert hit[0]() is scene and len(hit[2]) == 2  # two sets of checked pixels, each computed once
+    assert TB.band(scene, off, test_mask=own.aovs["mask"], affine=affine, cache=True).outside_px > 0
