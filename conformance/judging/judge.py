@@ -57,6 +57,32 @@ def _aliasing(sf: SceneFile, frame: Frame) -> dict[str, float]:
             "ae_floor_db": _FLOORS[sf.name]}
 
 
+_REF_SCENES: dict[str, tuple[Scene, Scene, bool]] = {}
+
+
+def _reference_scene(sf: SceneFile, conv: conventions.Conventions) -> tuple[Scene, bool]:
+    """:func:`conformance.judging.conventions.reference_scene` (scene, mirrored), the same
+    Scene object for the same scene and declaration (caches keyed by the Scene object,
+    the texture band's shading renders, then hit for every pair of the scene)."""
+    k = conventions.key(conv) + sf.name
+    hit = _REF_SCENES.get(k)
+    if hit is not None and hit[0] is sf.scene:
+        return hit[1], hit[2]
+    ref_scene, mirrored, _ = conventions.reference_scene(sf.scene, conv)
+    if len(_REF_SCENES) >= _REFS_MAX:
+        _REF_SCENES.pop(next(iter(_REF_SCENES)))
+    _REF_SCENES[k] = (sf.scene, ref_scene, mirrored)
+    return ref_scene, mirrored
+
+
+def _flipped(frame: Frame) -> Frame:
+    """A frame's color and mask upside down: in the rows of a mirrored reference render
+    (:class:`conformance.judging.conventions.MirroredCamera`)."""
+    mask = frame.aovs.get("mask")
+    return Frame(color=np.asarray(frame.color)[::-1], depth=None,
+                 aovs={} if mask is None else {"mask": np.asarray(mask)[::-1]})
+
+
 def judge(sf: SceneFile, renderer: str, frame: Frame, ref: Frame,
           conv: conventions.Conventions | None = None) -> tuple[str, dict, dict, str]:
     """Metrics against the reference and the scene's checks -> (verdict, metrics, thresholds, message).
@@ -65,9 +91,11 @@ def judge(sf: SceneFile, renderer: str, frame: Frame, ref: Frame,
     None: the defaults). Its pixels that the declared vertex precision leaves ambiguous,
     and which the frame's coverage explains, are taken from the frame
     (``coverage_either_way_px`` counts those whose coverage differs from the reference's);
-    color thresholds widen by the declared format's rounding (:func:`conformance.judging.precision.thresholds`)."""
+    color thresholds widen by the declared format's rounding (:func:`conformance.judging.precision.thresholds`);
+    the texture band is that of the reference scene (the mirrored one of origin
+    ``bottom-left``, the frame compared upside down)."""
     conv = conv or conventions.DEFAULT
-    ref_scene, mirrored, _ = conventions.reference_scene(sf.scene, conv)
+    ref_scene, mirrored = _reference_scene(sf, conv)
     what = (mirrored, conv.vertex_precision, ref_scene.samples, ref_scene.subpixel_bits)  # all the ambiguity sees
     d = precision.derive(frame, ref, ref_scene, conv, mirrored, key=(sf.scene, what))
     m, _ = metrics.compare(frame, d.ref)
@@ -77,7 +105,8 @@ def judge(sf: SceneFile, renderer: str, frame: Frame, ref: Frame,
 
         settings = texture_band.BandSettings()
         settings = dataclasses.replace(settings, color_abs=settings.color_abs + d.step) if d.step else None
-        band, _why = texture_band.band_metrics(sf.scene, frame, settings)
+        # the band of the scene the renderer's conventions call for, in that render's rows
+        band, _why = texture_band.band_metrics(ref_scene, _flipped(frame) if mirrored else frame, settings)
         m.update(band)
     m.update(_aliasing(sf, frame))
     m["min_color"] = float(frame.color.min())

@@ -377,3 +377,59 @@ def test_a_scene_file_cannot_carry_a_renderers_own_sample_positions():
     text = minimal_scene(16).replace("height = 16", 'height = 16\nsamples = "msaa1(0.5 0.5)"')
     with pytest.raises(SceneError, match=r"field 'image.samples'.*msaaN or ssaaK.*declared by the renderer"):
         parse_scene(text)
+
+
+def test_the_texture_band_of_a_bottom_left_renderer_is_its_references():
+    """A textured rectangle on a 16 x 16 px image whose horizontal edges pass through pixel
+    centers (screen x 6..10, y 6.5..9.5), point sampled. By D3D11 3.4.2.1 a renderer of
+    origin bottom-left covers window rows y = 6, 7, 8 (its top edge is y = 6.5), image rows
+    9, 8, 7; one of origin top-left rows 6, 7, 8 (the reasoning of
+    test_bottom_left_origin_mirrors_the_fill_rule); columns 6..9. The
+    texture band of the bottom-left renderer checks its 3 x 4 = 12 pixels, the row that
+    only it covers included: a wrong texel there (black, below the texture's darkest
+    value 0.1) is outside on exactly that row's 4 pixels. The band of the unmirrored scene
+    would not check that row (the oracle leaves it empty): 8 pixels, and the wrong row unseen."""
+    text = """topic = "t"
+requires = ["coverage", "unlit", "orthographic", "texture.nearest"]
+[image]
+width = 16
+height = 16
+samples = "point"
+[camera]
+type = "orthographic"
+eye = [0.0, 0.0, 2.0]
+target = [0.0, 0.0, 0.0]
+ortho_height = 16.0
+near = 0.5
+far = 10.0
+[textures.ramp]
+procedural = "uv_gradient"
+width = 4
+height = 4
+checks = 4
+color0 = [1.0, 1.0, 1.0]
+color1 = [0.1, 0.1, 0.1]
+min_filter = "linear"
+mag_filter = "nearest"
+wrap = "clamp_to_edge"
+[materials.m]
+type = "unlit"
+texture = "ramp"
+[[meshes]]
+name = "quad"
+primitive = "quad"
+material = "m"
+width = 4.0
+height = 3.0
+"""
+    sf = parse_scene(text, name="band_ties")
+    frame, _ = C.render_reference(sf.scene, BOTTOM_LEFT)  # what a correct bottom-left renderer draws
+    assert sorted(set(np.nonzero(frame.aovs["mask"] > 0)[0])) == [7, 8, 9]
+    ref = reference_for(sf, (render(sf.scene), "live"), BOTTOM_LEFT)[0]
+    _, m, _, _ = judge(sf, "gl", frame, ref, BOTTOM_LEFT)
+    assert (m["texture_band_checked_px"], m["texture_band_outside_px"]) == (12, 0)
+    wrong = frame.color.copy()
+    wrong[9, 6:10] = 0.0
+    bad = type(frame)(color=wrong, depth=frame.depth, aovs=dict(frame.aovs))
+    _, m, _, _ = judge(sf, "gl", bad, ref, BOTTOM_LEFT)
+    assert (m["texture_band_checked_px"], m["texture_band_outside_px"]) == (12, 4)
