@@ -72,7 +72,7 @@ def test_half_pixel_sample_offset_is_coverage_on_edges_with_its_direction():
     sf = load_scene("triangle_coverage")
     fs = attribution.attribute(M.PixelCorner().render(sf.scene), render(sf.scene), sf.scene)
     assert [f.stage for f in fs] == ["coverage"] and fs[0].hypothesis == "sample_offset"
-    assert "toward -x -y (down-left)" in fs[0].message and "within 1 px of an edge" in fs[0].message
+    assert "toward -x -y (down-left)" in fs[0].message and "the oracle rendered with that rule" in fs[0].message
 
 
 @pytest.mark.parametrize("bias", [1.0, -1.0])

@@ -39,10 +39,7 @@ STAGE_OF_SLOT = {"resolve.depth": "depth"}
 #: Variants a scene fails whose stage attribution does not yet name first, with the stage it
 #: names instead and why: the test holds attribution to exactly that, so an entry must go
 #: when attribution learns the variant (the record stays true, as mutants.py's holes do).
-MISATTRIBUTED = {
-    ("slivers_point", "raster.sample_positions:corner"): (
-        "geometry", "on sub-pixel slivers every moved sample lies beyond the edge pixels, which reads as geometry"),
-}
+MISATTRIBUTED: dict[tuple[str, str], tuple[str, str]] = {}
 
 #: Bars an outside renderer's color can be held to: SSIM and PSNR alone are not among them.
 COLOR_BARS = ("max_abs", "color_p99_abs", "texture_band_outside_px", "texture_band_outside_frac")

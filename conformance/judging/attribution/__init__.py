@@ -23,10 +23,14 @@ ownership.
     shared by two triangles showing the other triangle (fill rule); samples off the pixel
     center (``raster.sample_positions = offset``, point sampling). Before those, the
     oracle rendered whole with another fill rule (edges inclusive, top-right,
-    bottom-left), under MSAA a mirrored or collapsed sample pattern, and a gamma-space
-    resolve: a rule is named only when it reproduces the pixels (color and mask).
+    bottom-left), under point sampling samples at the pixel corner, under MSAA a mirrored
+    or collapsed sample pattern, and a gamma-space resolve: a rule is named only when it
+    reproduces the pixels (color and mask; variants reproducing the same pixels are all
+    named).
 ``geometry``
-    coverage differences reaching beyond the reference's edge pixels (vertex transform,
+    where the scene is clipped, the clipper's variants rendered whole (triangles dropped,
+    a polygon fanned into its first triangle only, clip-made vertices placed from the
+    wrong endpoint); coverage differences reaching beyond the reference's edge pixels (vertex transform,
     projection, clipping or the mesh), and depths on agreeing pixels that match no
     surface of the scene when silhouettes differ too.
 ``depth``

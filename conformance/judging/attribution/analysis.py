@@ -237,6 +237,10 @@ class _Analysis:
                   {"raster.fill_rule": "bottom_left"})]
         cands += [("depth", f"depth_{f}", f"a {f} depth buffer (depths closer than its step tie)",
                    {"depth.format": f}) for f in ("unorm16", "unorm24")]
+        if self.kind == "point":
+            cands.append(("coverage", "sample_offset", "samples at the pixel's corner (x, y) instead of its center "
+                          "(x + 0.5, y + 0.5), half a pixel toward -x -y (down-left),",
+                          {"raster.sample_positions": "corner"}))
         if "clip" in self.ref_passes:  # triangles were clipped: the clipper's own bugs
             cands += [("geometry", "clip_drop", "triangles crossing a clip plane dropped instead of clipped",
                        {"clipping.triangle": "drop"}),
