@@ -23,7 +23,8 @@ CAPABILITIES: frozenset[str] = frozenset({
     "coverage", "depth", "perspective", "orthographic", "unlit", "vertex_color",
     "blinn_phong", "flat_shading", "gouraud_shading", "phong_shading", "multiple_lights",
     "near_clip", "top_left_rule", "msaa", "msaa2", "msaa8", "msaa16", "ssaa", "analytic",
-    "texture.nearest", "texture.bilinear", "texture.bicubic", "texture.mipmap", "texture.anisotropic",
+    "texture.nearest", "texture.bilinear", "texture.bicubic", "texture.mipmap_nearest", "texture.mipmap_linear",
+    "texture.anisotropic",
     "texture.ewa", "envmap.cube", "envmap.latlong", "envmap.sphere", "bump", "normal_map",
     "solid_texture", "ao_map", "light.spot", "light.directional", "shadow_map", "shadow.ray",
 })

@@ -17,7 +17,8 @@ class OracleRenderer(Renderer):
         "coverage", "depth", "perspective", "orthographic", "unlit", "vertex_color",
         "blinn_phong", "phong_shading", "gouraud_shading", "flat_shading", "msaa", "ssaa", "analytic",
         "near_clip", "multiple_lights", "top_left_rule",
-        "texture.nearest", "texture.bilinear", "texture.bicubic", "texture.mipmap", "texture.anisotropic",
+        "texture.nearest", "texture.bilinear", "texture.bicubic", "texture.mipmap_nearest", "texture.mipmap_linear",
+        "texture.anisotropic",
         "texture.ewa", "envmap.cube", "envmap.latlong", "envmap.sphere", "bump", "normal_map", "solid_texture",
         "ao_map", "light.spot", "light.directional", "shadow_map", "shadow.ray",
     })

@@ -17,7 +17,8 @@ center), with a per-sample z-buffer.
 
 :class:`Unorm8Oracle` is the oracle read back through an 8-bit unorm render target;
 :class:`Unorm8PhongReflection` adds a real bug (Phong's reflection vector instead of
-Blinn-Phong's half vector) to it.
+Blinn-Phong's half vector) to it. :class:`TrilinearOnly` is the oracle behind an API with
+trilinear as its only mipmapped filter (``tests/conformance/test_texture_capabilities.py``).
 """
 
 from __future__ import annotations
@@ -221,7 +222,7 @@ class Unorm8Oracle(Renderer):
     capabilities = frozenset({"coverage", "depth", "perspective", "orthographic", "unlit", "vertex_color",
                               "blinn_phong", "phong_shading", "gouraud_shading", "flat_shading", "msaa", "ssaa",
                               "multiple_lights", "top_left_rule", "texture.nearest", "texture.bilinear",
-                              "texture.mipmap"})
+                              "texture.mipmap_nearest", "texture.mipmap_linear"})
 
     def frame(self, scene: Scene) -> Frame:
         return render(scene)
@@ -278,3 +279,21 @@ class BadKey(GLWindowRaster):
 
     name = "bad-key"
     conventions = {"orign": "bottom-left"}
+
+
+class TrilinearOnly(Renderer):
+    """The oracle behind an API whose only mipmapped min filter is trilinear (as WebGPU's
+    sampler, ``mipmapFilter`` linear, or a GL ES profile exposing LINEAR_MIPMAP_LINEAR
+    alone): it declares ``texture.mipmap_linear`` and not ``texture.mipmap_nearest``, and
+    refuses a one-level (``*_mipmap_nearest``) filter as such an API would."""
+
+    name = "trilinear-only"
+    capabilities = frozenset({"coverage", "depth", "perspective", "orthographic", "unlit", "vertex_color",
+                              "texture.nearest", "texture.bilinear", "texture.mipmap_linear"})
+
+    def render(self, scene: Scene) -> Frame:
+        for mesh in scene.meshes:
+            tex = getattr(mesh.material, "texture", None)
+            if tex is not None and tex.min_filter.endswith("_mipmap_nearest"):
+                raise ValueError(f"min_filter {tex.min_filter!r}: only trilinear mipmapping is available")
+        return render(scene)

@@ -612,8 +612,8 @@ def test_mipmapped_and_other_filters_are_not_applicable(available: MitsubaRender
     """bitmap has no mipmaps, anisotropy, EWA or bicubic: those scenes are n/a (their
     requirement is missing), and drawing them anyway raises, naming the reason."""
     expected = {
-        "texture_minification_trilinear": (["texture.mipmap"], "mipmap"),
-        "texture_minification_nearest_mip": (["texture.mipmap"], "mipmap"),
+        "texture_minification_trilinear": (["texture.mipmap_linear"], "mipmap"),
+        "texture_minification_nearest_mip": (["texture.mipmap_nearest"], "mipmap"),
         "texture_minification_anisotropic": (["texture.anisotropic"], "mipmap"),
         "texture_minification_ewa": (["texture.ewa"], "mipmap"),
         "texture_magnification_bicubic": (["texture.bicubic"], "bicubic"),

@@ -798,7 +798,7 @@ def test_capabilities_are_the_tested_ones():
         "coverage", "depth", "perspective", "orthographic", "vertex_color", "unlit",
         "blinn_phong", "phong_shading", "gouraud_shading", "flat_shading", "msaa",
         "near_clip", "multiple_lights", "top_left_rule", "light.spot", "light.directional",
-        "texture.nearest", "texture.bilinear", "texture.mipmap", "texture.anisotropic",
+        "texture.nearest", "texture.bilinear", "texture.mipmap_nearest", "texture.mipmap_linear", "texture.anisotropic",
         "ao_map", "normal_map", "bump", "envmap.latlong", "envmap.sphere", "envmap.cube", "shadow_map", "ssaa", "solid_texture"})
 
 

@@ -620,7 +620,7 @@ def test_availability_and_info(pyr, avail):
     assert len(xy) == 4 and all(0 <= float(v) <= 1 for p in xy for v in p)
     assert all(isinstance(v, str) for v in info.values())
     assert pyr.name == "pyrender"
-    assert pyr.missing(["coverage", "msaa", "near_clip", "texture.mipmap", "texture.bicubic"]) == [
+    assert pyr.missing(["coverage", "msaa", "near_clip", "texture.mipmap_linear", "texture.bicubic"]) == [
         "texture.bicubic"]
     assert "RGB32F" in info["textures"] and "GL_MAX_TEXTURE_MAX_ANISOTROPY" in info["anisotropy"]
 
@@ -691,7 +691,7 @@ def test_capabilities_are_the_tested_ones(pyr, avail):
         "coverage", "depth", "perspective", "orthographic", "vertex_color", "unlit",
         "blinn_phong", "phong_shading", "gouraud_shading", "flat_shading", "msaa",
         "near_clip", "multiple_lights", "top_left_rule",
-        "texture.nearest", "texture.bilinear", "texture.mipmap",
+        "texture.nearest", "texture.bilinear", "texture.mipmap_nearest", "texture.mipmap_linear",
         "light.spot", "light.directional", "ao_map", "normal_map", "bump",
         "envmap.latlong", "envmap.sphere", "envmap.cube", "shadow_map", "ssaa"})
     require(*avail)

@@ -55,7 +55,7 @@ class PyrenderRenderer(Renderer):
         "coverage", "depth", "perspective", "orthographic", "vertex_color", "unlit",
         "blinn_phong", "phong_shading", "gouraud_shading", "flat_shading", "msaa",
         "near_clip", "multiple_lights", "top_left_rule",
-        "texture.nearest", "texture.bilinear", "texture.mipmap",
+        "texture.nearest", "texture.bilinear", "texture.mipmap_nearest", "texture.mipmap_linear",
         "light.spot", "light.directional", "ao_map", "normal_map", "bump",
         "envmap.latlong", "envmap.sphere", "envmap.cube", "shadow_map", "ssaa",
     })

@@ -27,8 +27,12 @@ TEXTURE_SETTINGS = (
 )
 
 
-_TEXTURE_NEEDS = {"nearest": "texture.nearest", "linear": "texture.bilinear", "anisotropic": "texture.anisotropic",
-                  "ewa": "texture.ewa"}
+#: The capability each min filter needs: GL's mipmapped filters by level selection, one
+#: level (``*_mipmap_nearest``) or two blended (``*_mipmap_linear``, trilinear).
+_TEXTURE_NEEDS = {"nearest": "texture.nearest", "linear": "texture.bilinear",
+                  "nearest_mipmap_nearest": "texture.mipmap_nearest", "linear_mipmap_nearest": "texture.mipmap_nearest",
+                  "nearest_mipmap_linear": "texture.mipmap_linear", "linear_mipmap_linear": "texture.mipmap_linear",
+                  "anisotropic": "texture.anisotropic", "ewa": "texture.ewa"}
 
 
 @register
@@ -46,7 +50,7 @@ class TextureLadder(Ladder):
         for label, filt, aniso in TEXTURE_SETTINGS:
             if (quick and label not in self.quick["texture"]) or (settings is not None and label not in settings):
                 continue
-            need = _TEXTURE_NEEDS.get(filt, "texture.mipmap")
+            need = _TEXTURE_NEEDS[filt]
             jobs.append(Job(self.name, family.name, sf.name, renderer, label,
                             with_texture_filter(sf.scene, filt, aniso), need))
         return jobs
