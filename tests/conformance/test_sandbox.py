@@ -233,6 +233,7 @@ def test_a_home_that_holds_the_project_is_hidden_but_for_what_the_candidate_need
     w.start()
     try:
         assert w.available and w.sandbox == "bwrap", w.reason
+        own_tmp = w.tmp.resolve()
         kind, msg, _ = w.render(load_scene("triangle_coverage").scene, 60)
     finally:
         w.stop()
@@ -240,6 +241,10 @@ def test_a_home_that_holds_the_project_is_hidden_but_for_what_the_candidate_need
     assert obs["golden"][str(golden.DEFAULT_DIR)] == []
     needed = {k.resolve().relative_to(home).parts[0] for k in [*sandbox.keep_paths(), *sandbox.hidden_paths()]
               if home in k.resolve().parents}
+    # the worker's own temporary folder is the candidate's: visible when the home holds it
+    # (a project checked out in the system's temporary folder, as CI may do)
+    if home in own_tmp.parents:
+        needed.add(own_tmp.relative_to(home).parts[0])
     assert ROOT.name in obs["home"] and set(obs["home"]) <= needed, (obs["home"], needed)
     assert obs["write_project"] == "<OSError: 30>"
 
