@@ -632,13 +632,12 @@ def test_bad_worker_memory_variable_is_exit_2(value):
     assert f"GFX_ORACLE_WORKER_MEMORY_GB must be a number of GiB in [0.25, 4096], got '{value}'" in p.stderr
 
 
-def test_implicit_memory_budget_is_resolution_cubed_times_bytes_per_point():
+def test_implicit_memory_budget_is_resolution_cubed_times_bytes_per_point(monkeypatch):
     # 256^3 points x (80 + 16 x 16) B = 5.6e9 B > half of 8 GiB (4.29e9); at depth 8: 3.5e9 B fits
     from conformance.scene import budgets
     from conformance.scene.validate import implicit_problem
 
-    if budgets.WORKER_MEMORY_BYTES != 8 * 2**30:
-        pytest.skip("the numbers below are for the default 8 GiB")
+    monkeypatch.setattr(budgets, "WORKER_MEMORY_BYTES", 8 * 2**30)  # the default, whatever the environment says
     msg = implicit_problem(256, 16, 16)
     assert "256^3 x 336 = 5,637,144,576 exceeds the budget of 4,294,967,296" in msg
     assert implicit_problem(256, 16, 8) == ""
