@@ -20,7 +20,6 @@ from conformance.renderers.pygfx.scene_data import (
     CLIP_DEPTH,
     VERTEX_ATTRIBUTES,
     VERTEX_FLOATS,
-    box_downsample,
     check_scene,
     f32,
     globals_uniform,
@@ -32,6 +31,7 @@ from conformance.renderers.pygfx.scene_data import (
     vertex_array,
     world_triangles,
 )
+from conformance.renderers.resolve import box_downsample
 from oracle.scene import Frame, Mesh, Scene
 
 SHADER_DIR = Path(__file__).resolve().parent / "shaders"

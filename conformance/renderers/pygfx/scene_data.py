@@ -270,28 +270,3 @@ def check_scene(scene: Scene, max_side: int) -> tuple[int, int]:
             raise ValueError(f"{where}: lod_bias {t.lod_bias:g} is outside textureSampleBias's [-16, 16)")
         _check_map(where, t, max_side)
     return samples, grid
-
-
-def box_downsample(rgba: np.ndarray, eye: np.ndarray, window: np.ndarray,
-                   k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """ssaaK from a K-times larger point-sampled render (oracle.pipeline.render's resolve).
-
-    Large pixel (X, Y), rows from the top, is centred at ((X + 0.5) / K, (Y + 0.5) / K)
-    output pixels: the ordered grid of ``oracle.raster.sample_offsets("ssaaK")``, its
-    samples in the oracle's order (rows from the top, then columns). Color and coverage
-    (alpha) are the mean of the K x K samples (float64 sum); depth is the sample with the
-    smallest window depth (the first of equals, as numpy.argmin) and its eye depth.
-    Returns (rgba, eye depth, window depth) at the output size.
-    """
-    hk, wk = window.shape
-    h, w = hk // k, wk // k
-
-    def blocks(a: np.ndarray) -> np.ndarray:  # (h, w, k * k, ...) in sample order
-        b = a.reshape(h, k, w, k, *a.shape[2:]).swapaxes(1, 2)
-        return b.reshape(h, w, k * k, *a.shape[2:])
-
-    out = blocks(rgba.astype(np.float64)).mean(axis=2).astype(np.float32)
-    d = blocks(window)
-    nearest = np.argmin(d, axis=2)[..., None]
-    return (out, np.take_along_axis(blocks(eye), nearest, axis=2)[..., 0],
-            np.take_along_axis(d, nearest, axis=2)[..., 0])

@@ -20,10 +20,11 @@ from conformance.renderers.pyrender import context
 from conformance.renderers.pyrender.context import LOCK, gl, import_pyrender, shared_offscreen
 from conformance.renderers.pyrender.lights import MAX_POINT_LIGHTS
 from conformance.renderers.pyrender.limits import check_sizes, check_texture, gl_texture_limits
-from conformance.renderers.pyrender.sampling import box_downsample, gl_sampling
+from conformance.renderers.pyrender.sampling import gl_sampling
 from conformance.renderers.pyrender.scene_build import build
 from conformance.renderers.pyrender.shadow_pass import shadow_plan
 from conformance.renderers.pyrender.uniforms import SHADER_DIR
+from conformance.renderers.resolve import box_downsample
 from oracle.scene import Frame, Scene
 
 INSTALL_HINT = (
