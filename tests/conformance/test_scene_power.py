@@ -20,6 +20,7 @@ from __future__ import annotations
 import functools
 
 import pytest
+from scene_text import minimal_scene  # tests/scene_text.py (tests/ has no __init__.py)
 
 from conformance.judging import judge
 from conformance.scene import SceneError, load_scene, parse_scene, scene_names
@@ -107,23 +108,9 @@ def test_no_outside_renderer_is_judged_by_coverage_alone(name: str):
         assert metrics & set(DEPTH_BARS), f"{name} requires depth; {OUTSIDER} meets {sorted(metrics)}"
 
 
-MINIMAL = """topic = "t"
-catches = [{entry}]
-[image]
-width = 8
-height = 8
-[camera]
-eye = [0, 0, 2]
-target = [0, 0, 0]
-[materials.m]
-type = "unlit"
-[[meshes]]
-name = "t"
-primitive = "triangles"
-material = "m"
-positions = [[-0.5, -0.5, 0], [0.5, -0.5, 0], [0, 0.5, 0]]
-indices = [[0, 1, 2]]
-"""
+def _with_catches(entry: str) -> str:
+    """The smallest valid scene file with ``catches = [entry]``."""
+    return minimal_scene(8).replace('topic = "t"\n', f'topic = "t"\ncatches = [{entry}]\n', 1)
 
 
 @pytest.mark.parametrize("entry, match", [
@@ -136,11 +123,11 @@ indices = [[0, 1, 2]]
 ])
 def test_bad_catches_entries_are_refused_naming_the_field(entry: str, match: str):
     with pytest.raises(SceneError, match=match):
-        parse_scene(MINIMAL.format(entry=entry), "bad.toml")
+        parse_scene(_with_catches(entry), "bad.toml")
 
 
 def test_a_good_catches_entry_loads_and_leaves_the_golden_hash_alone():
-    a = parse_scene(MINIMAL.format(entry='"depth.format:unorm16", "texturing.lod:bias:1"'), "a.toml")
-    b = parse_scene(MINIMAL.format(entry=""), "a.toml")
+    a = parse_scene(_with_catches('"depth.format:unorm16", "texturing.lod:bias:1"'), "a.toml")
+    b = parse_scene(_with_catches(""), "a.toml")
     assert a.catches == ("depth.format:unorm16", "texturing.lod:bias:1") and b.catches == ()
     assert a.sha256 == b.sha256
