@@ -31,7 +31,7 @@ from conformance.renderers.pygfx.scene_data import (
     vertex_array,
     world_triangles,
 )
-from conformance.renderers.resolve import box_downsample
+from conformance.renderers.supersample import box_downsample
 from oracle.scene import Frame, Mesh, Scene
 
 SHADER_DIR = Path(__file__).resolve().parent / "shaders"

@@ -24,7 +24,7 @@ from conformance.renderers.pyrender.sampling import gl_sampling
 from conformance.renderers.pyrender.scene_build import build
 from conformance.renderers.pyrender.shadow_pass import shadow_plan
 from conformance.renderers.pyrender.uniforms import SHADER_DIR
-from conformance.renderers.resolve import box_downsample
+from conformance.renderers.supersample import box_downsample
 from oracle.scene import Frame, Scene
 
 INSTALL_HINT = (

@@ -2,7 +2,7 @@
 
 ``point`` is a single-sample framebuffer (``GL_MULTISAMPLE`` disabled); ``msaa4`` a
 4-sample one, resolved in :mod:`.gl_renderer`; ``ssaaK`` renders ``K`` times larger with
-one sample per pixel and is box-averaged by :func:`conformance.renderers.resolve.box_downsample`, as
+one sample per pixel and is box-averaged by :func:`conformance.renderers.supersample.box_downsample`, as
 ``oracle.pipeline.render`` resolves its ordered grid.
 """
 
