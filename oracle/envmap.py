@@ -73,20 +73,25 @@ def reflect(i: ArrayLike, n: ArrayLike) -> Array:
 
 
 # --------------------------------------------------------------------------- cube maps
-def cube_face_index(direction: ArrayLike) -> tuple[NDArray[np.int64], Array, Array]:
+def cube_face_index(direction: ArrayLike, tie_rtol: float = 0.0) -> tuple[NDArray[np.int64], Array, Array]:
     """Vectorized cube-map face selection, GL 4.6 section 8.13, Table 8.19.
 
     The major axis is the component of largest magnitude; ties go to z, then y, then x
     (``|rz| >= |ry|, |rx|`` selects z; else ``|ry| >= |rx|`` selects y; else x). Returns
     ``(face, s, t)``: face index in GL order (:data:`FACES`), and
     ``s = (sc / |ma| + 1) / 2``, ``t = (tc / |ma| + 1) / 2`` in [0, 1].
+
+    ``tie_rtol``: magnitudes within ``tie_rtol * max(|r|)`` of each other count as equal,
+    so a direction computed with rounding error below that bound selects the same face
+    whatever the rounding (hard case 14); 0 compares the magnitudes exactly.
     """
     r = _dirs(direction)
     ax = np.abs(r)
+    tol = tie_rtol * ax.max(axis=-1) if tie_rtol else 0.0
     axis = np.where(
-        (ax[..., 2] >= ax[..., 1]) & (ax[..., 2] >= ax[..., 0]),
+        (ax[..., 2] >= ax[..., 1] - tol) & (ax[..., 2] >= ax[..., 0] - tol),
         2,
-        np.where(ax[..., 1] >= ax[..., 0], 1, 0),
+        np.where(ax[..., 1] >= ax[..., 0] - tol, 1, 0),
     )
     ma = np.take_along_axis(r, axis[..., None], axis=-1)[..., 0]
     face = 2 * axis + (ma < 0)
@@ -195,17 +200,18 @@ def _fetch_filter(img_rows, s, t, w, h, filt, wrap_s, wrap_t):
     return (1 - a) * (1 - b) * t00 + a * (1 - b) * t10 + (1 - a) * b * t01 + a * b * t11
 
 
-def cube_lookup(faces, direction: ArrayLike, filter: str = "linear") -> Array:
+def cube_lookup(faces, direction: ArrayLike, filter: str = "linear", tie_rtol: float = 0.0) -> Array:
     """Sample a cube map in a direction: Table 8.19, then a 2-D lookup in the face.
 
     ``faces`` is a dict ``{"+x": img, ...}`` or an array (6, N, N[, C]) in GL order, each
     face image-style with row ``j = floor(t N)`` from the top (see the module docstring).
     ``filter`` is ``"nearest"`` or ``"linear"`` (bilinear, GL 8.14.2) with
     CLAMP_TO_EDGE inside each face: GL's non-seamless cube maps (seamless filtering
-    across faces, GL 4.6 8.13.1, is not modeled). Returns (..., C) or (...) values.
+    across faces, GL 4.6 8.13.1, is not modeled). ``tie_rtol`` as in
+    :func:`cube_face_index`. Returns (..., C) or (...) values.
     """
     arr = _faces_array(faces)
-    face, s, t = cube_face_index(direction)
+    face, s, t = cube_face_index(direction, tie_rtol)
     n = arr.shape[1]
 
     def fetch(i, j):

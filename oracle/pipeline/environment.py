@@ -21,11 +21,19 @@ from oracle.scene import Mesh, Scene
 from oracle.surface import bump_normal, normal_map, triangle_tangents
 from oracle.vector import normalize
 
+#: Cube-face ties of the reflection vector (hard case 14): |r| components within this
+#: fraction of the largest count as equal and go to z, then y, then x. ``r = reflect(-v, n)``
+#: from unit ``n`` and ``v`` carries a rounding error of a few float64 eps per component,
+#: and machines that order the upstream sums differently (BLAS kernels, SIMD widths) differ
+#: by a few eps more; 64 eps covers both with margin, so a tie is decided by the rule, not by
+#: the machine's rounding. Directions with a true gap this small are rounding-ambiguous anyway.
+REFLECTION_TIE_RTOL = 64 * float(np.finfo(np.float64).eps)
+
 
 @register("environment.cube")
 def cube_textbook(faces, r: NDArray, filt: str) -> NDArray:
     """The cube-map lookup of OpenGL 4.6 Table 8.19 (:func:`oracle.envmap.cube_lookup`)."""
-    return env.cube_lookup(faces, r, filt)
+    return env.cube_lookup(faces, r, filt, REFLECTION_TIE_RTOL)
 
 
 @register("environment.cube", "mirrored_face", param=True, default="+x")
@@ -35,7 +43,7 @@ def cube_mirrored_face(faces, r: NDArray, filt: str, param: str = "+x") -> NDArr
     arr = np.array(env._faces_array(faces))
     k = env.FACES.index(str(param))
     arr[k] = arr[k][:, ::-1]
-    return env.cube_lookup(arr, r, filt)
+    return env.cube_lookup(arr, r, filt, REFLECTION_TIE_RTOL)
 
 
 @register("environment.latlong")

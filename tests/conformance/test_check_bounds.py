@@ -275,6 +275,8 @@ def test_cube_reflection_ssim_bound_is_the_worst_case() -> None:
     err = [np.abs(c - g[tie]).max(axis=-1) for c in colors]
     golden_first = err[0] <= err[1]
     assert np.minimum(err[0], err[1]).max() <= 1e-6  # the golden took one of the two faces
+    # and the one the tie rule names (z, then y, then x), not the one rounding happened to favour
+    assert np.array_equal(np.where(golden_first, top[:, 0], top[:, 1]), top.max(axis=-1))
     other = np.where(golden_first[:, None], colors[1], colors[0])
     assert np.abs(other - g[tie]).max(axis=-1).min() > 0.1  # and the other face really differs
 

@@ -480,8 +480,8 @@ def test_cube_envmap_differs_only_on_ties(pgx, avail):
     each face, GL Table 8.19 with near-ties to z, then y, then x). Every pixel off by more
     than 1e-3 is a tie of the oracle's own r (its two largest |components| within 1e-12
     relative in float64, recomputed from the oracle's AOVs, not from either image), where
-    the face is decided by rounding. Measured: 68 tie px, lavapipe takes the other face on
-    15 of them (up to 0.60, the same 15 as the pyrender adapter), p99.9 elsewhere 1.7e-5."""
+    GL leaves the face to the implementation. Measured: 68 tie px, lavapipe decides all of
+    them by the oracle's tie rule (as the pyrender adapter does), p99.9 elsewhere 1.7e-5."""
     require(*avail)
     from oracle import envmap
     from oracle.vector import normalize

@@ -826,9 +826,9 @@ def test_cube_envmap_differs_only_on_ties(pyr, avail):
     each face, GL Table 8.19 with near-ties within CUBE_TIE to z, then y, then x). On
     envmap_cube_reflection every pixel off by more than 1e-3 is a tie of the oracle's own
     r: the float64 gap between its two largest |components| below 1e-12 (measured: 68 such
-    px, gaps <= 6.3e-16, the next smallest 7.6e-4), where its face is decided by float64
-    rounding; pyrender differs on 15 of them (up to 0.60) and agrees to 4.1e-5 (p99.9)
-    elsewhere. The tie pixels are recomputed here from the oracle's AOVs (position from
+    px, gaps <= 6.3e-16, the next smallest 7.6e-4), which GL leaves to the implementation;
+    pyrender decides them by the oracle's tie rule (measured: it agrees on all 68) and
+    agrees to 4.1e-5 (p99.9) elsewhere. The tie pixels are recomputed here from the oracle's AOVs (position from
     face_id and bary, the interpolated normal), not from either image."""
     require(*avail)
     from conformance.scene import load_scene

@@ -43,6 +43,27 @@ def test_cube_face_ties_z_then_y_then_x():
     assert em.cube_face([1, 1, 0]) == ("+y", 1.0, 0.5)
 
 
+def test_cube_face_near_ties_follow_the_rule_whatever_the_rounding():
+    """With ``tie_rtol`` a tie perturbed by a few ulp (as another machine's rounding of the
+    same direction would be) selects the rule's face every time; exactly it flips with the
+    perturbation. Gaps above the tolerance are decided exactly as without it."""
+    rng = np.random.default_rng(14)
+    eps = np.finfo(np.float64).eps
+    base = np.array([[1.0, 1.0, 0.3], [0.2, -1.0, 1.0], [-1.0, 0.5, -1.0], [1.0, -1.0, 1.0]])
+    rule = ["+y", "+z", "-z", "+z"]
+    ulps = rng.integers(-8, 9, size=(500, 4, 3))
+    d = base * (1.0 + ulps * eps)
+    f_tol = em.cube_face_index(d, tie_rtol=64 * eps)[0]
+    assert all(np.all(f_tol[:, i] == em.FACES.index(face)) for i, face in enumerate(rule))
+    f_exact = em.cube_face_index(d)[0]
+    assert all(len(np.unique(f_exact[:, i])) > 1 for i in range(4))  # exact: rounding decides
+    far = rng.normal(size=(2000, 3))
+    a = np.sort(np.abs(far), axis=-1)
+    far = far[(a[:, 2] - a[:, 1]) > 64 * eps * a[:, 2]]
+    for got, want in zip(em.cube_face_index(far, 64 * eps), em.cube_face_index(far), strict=True):
+        assert np.array_equal(got, want)
+
+
 def test_cube_face_index_vectorized_matches_scalar():
     rng = np.random.default_rng(3)
     d = rng.normal(size=(4, 5, 3))

@@ -254,9 +254,8 @@ vec3 detail_normal(vec3 n)
 // sphere's diagonals, |rx| = |ry|) the float32 components differ by a few ulps, and the
 // face (whose images disagree at the seam) would be a coin toss. Components within
 // CUBE_TIE (relative) count as tied and take the oracle's tie order (measured on
-// envmap_cube_reflection: 25 px up to 0.60 off with exact comparisons, 15 with CUBE_TIE,
-// all of them px where the oracle's float64 components are themselves within 3 ulps, so
-// that its own choice is decided by rounding: no float32 rule can follow it there).
+// envmap_cube_reflection: 25 px up to 0.60 off with exact comparisons, none with CUBE_TIE
+// since the oracle too counts gaps below 64 float64 eps as ties).
 const float CUBE_TIE = 4e-6;
 
 bool at_least(float p, float q)
