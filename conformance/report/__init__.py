@@ -46,8 +46,11 @@ IDEAL = {"ssim": 1.0}
 #: Default on-screen size (CSS px) of the longest image side: zoom = round(this / side), >= 1.
 TARGET_PX = 256
 ZOOMS = (1, 2, 3, 4, 6, 8)
-#: Build scene pages in worker processes when there are at least this many scenes.
-PARALLEL_MIN_SCENES = 8
+#: Draw the scenes' images in worker processes when there are at least this many pairs to
+#: draw: a spawned worker costs about 0.5 s of imports before its first image, and a pair
+#: about 25 ms (73 oracle pairs: 1.40 s serial, 1.61 s in two workers; 191 pairs of three
+#: renderers: 4.1-4.8 s serial, 3.8 s in two workers; docs/BENCHMARKS.md).
+PARALLEL_MIN_PAIRS = 100
 
 
 # --------------------------------------------------------------------------- names and numbers
@@ -606,7 +609,7 @@ def _one_thread_per_worker() -> None:
 def _map(fn, jobs: list[dict]) -> list[dict]:
     """``[fn(j) for j in jobs]``, in worker processes when that is worth it."""
     n = min(os.cpu_count() or 1, 4, len(jobs))
-    if n < 2 or len(jobs) < PARALLEL_MIN_SCENES:
+    if n < 2 or sum(len(j["pairs"]) for j in jobs) < PARALLEL_MIN_PAIRS:
         return [fn(j) for j in jobs]
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor

@@ -380,7 +380,8 @@ if __name__ == "__main__":
     a = np.random.default_rng(0).random((64, 64, 3)).astype(np.float32)
     metrics.flip(a, a * 0.9)  # FLIP's native (OpenMP) thread pool now exists in this process
     runner.run(select_scenes(["jaggies_*", "siemens_star_*", "triangle_coverage", "cube_depth"]), ["oracle"], out)
-    report.build(out)  # >= PARALLEL_MIN_SCENES scenes: built in worker processes
+    report.PARALLEL_MIN_PAIRS = 9
+    report.build(out)  # >= PARALLEL_MIN_PAIRS pairs: built in worker processes
     print("built", len(list((out / "scenes").glob("*.html"))))
 '''
 
@@ -391,10 +392,41 @@ def test_parallel_report_build_after_flip_in_the_parent(tmp_path):
     import subprocess
     import sys
 
-    assert report.PARALLEL_MIN_SCENES <= 9
     script = tmp_path / "build_after_flip.py"
     script.write_text(REPORT_AFTER_FLIP)
     p = subprocess.run([sys.executable, str(script), str(tmp_path / "out")], capture_output=True, text=True,
                        timeout=300, cwd=Path(__file__).resolve().parents[2])
     assert p.returncode == 0, p.stderr[-2000:]
     assert p.stdout.strip().endswith("built 9")
+
+
+def test_spectra_svg_is_the_numbers_drawn():
+    """The hand-written spectra plot: well-formed SVG, one polyline per drawable curve (zero
+    bins left out), larger power drawn higher, names escaped, every curve in the legend
+    (an identical renderer too), the same bytes for the same numbers."""
+    import xml.etree.ElementTree as ET
+
+    from conformance.report import spectra
+
+    f = np.linspace(0.01, 0.7, 40)
+    ref = (f, 1e4 * np.exp(-5 * f))
+    floor = (f, 1e-2 + 0.0 * f, -30.0)
+    rising = np.where(f < 0.2, 0.0, 1e-3 * f)  # zero bins below 0.2
+    curves = [("<b>evil</b>", f, rising, -40.0), ("same", f, np.zeros_like(f), float("-inf"))]
+    svg = spectra.plot_svg(curves, floor, ref)
+    assert svg == spectra.plot_svg(curves, floor, ref)
+    root = ET.fromstring(svg)
+    ns = "{http://www.w3.org/2000/svg}"
+    lines = root.findall(f"{ns}polyline")
+    assert len(lines) == 3  # ref, floor, the rising curve; "same" has no drawable bin
+    pts = [np.array([[float(v) for v in p.split(",")] for p in ln.get("points").split()]) for ln in lines]
+    assert len(pts[2]) == int(np.count_nonzero(rising))
+    x0, y0, x1, y1 = spectra._AREA
+    for p in pts:
+        assert np.all(np.diff(p[:, 0]) > 0) and p[:, 0].min() >= x0 and p[:, 0].max() <= x1
+    assert np.all(np.diff(pts[0][:, 1]) > 0)  # the falling spectrum goes down the page
+    assert np.all(np.diff(pts[2][:, 1]) < 0)  # the rising residual goes up
+    assert float(np.ptp(pts[1][:, 1])) < 1e-6  # a constant floor is a horizontal line
+    text = "".join(t.text or "" for t in root.iter(f"{ns}text"))
+    assert "<b>evil</b>: AE = -40.0 dB" in text and b"<b>" not in svg
+    assert "same: AE = -inf dB (no residual)" in text and "null-test floor" in text
