@@ -31,9 +31,10 @@ from pathlib import Path
 import numpy as np
 
 from conformance import golden
+from conformance.judging import memo
 from conformance.judging.conventions import ConventionsError
-from conformance.judging.judge import attribute, check_frame, judge, reference, reference_for
-from conformance.runner import record
+from conformance.judging.judge import attribute, check_frame, reference, reference_for
+from conformance.runner import record, sandbox
 from conformance.runner.progress import Progress
 from conformance.runner.record import FAILURES, Result, ResultsFile
 from conformance.runner.worker import DEFAULT_TIMEOUT_S, Worker
@@ -452,7 +453,8 @@ def render_and_judge(w: Worker, spec: str, sf: SceneFile, ref: tuple[Frame, str]
             base["reference_frame"] = save_reference(out, sf.name, spec, own[0])
         ref = own
         base["reference"] = ref[1]
-        verdict, m, th, msg = judge(sf, w.name, payload, ref[0], w.conventions)
+        verdict, m, th, msg = memo.judged(sf, w.name, payload, ref[0], w.conventions,
+                                          remember=sandbox.trusted(spec))
     except Exception as e:  # noqa: BLE001 - a frame the metrics cannot judge is the renderer's error
         return Result(**base, verdict="error", message=f"cannot judge the frame: {type(e).__name__}: {e}", time_s=dt)
     stages, findings = [], []
