@@ -194,6 +194,7 @@ def _expectations(args, specs: list[str]):
 def cmd_run(args) -> int:
     from conformance import report, runner
     from conformance.ci import shards
+    from conformance.report.prefetch import Prefetch
 
     _check_run_options(args)
     specs = _renderer_specs(args.renderer)
@@ -210,15 +211,24 @@ def cmd_run(args) -> int:
             print(f"shard {shard}: no scene falls in this shard", file=sys.stderr)
     exp = _expectations(args, specs)
     out = _writable_dir(args.out, "--out", ("results.jsonl", "run.json", "index.html"))
+    staged = Prefetch(out, scenes, specs)  # the report's images, drawn while the run goes on
     try:
         with runner.open_executor(args.executor) as executor:
             results, meta = runner.run(scenes, specs, out, jobs=args.jobs, timeout=args.timeout,
                                        resume=args.resume, executor=executor, retries=args.retries,
-                                       expectations=exp, shard=shard)
+                                       expectations=exp, shard=shard, on_result=staged.result)
     except (runner.ExecutorError, runner.OutputLocked, runner.ResumeError, RendererSpecError,
             ConventionsError) as e:
+        staged.close(cancel=True)
+        staged.discard()
         raise UsageError(str(e)) from None
-    report.build(out)
+    except BaseException:
+        staged.close(cancel=True)
+        staged.discard()
+        raise
+    staged.close()
+    report.build(out, staged=staged.folder)
+    staged.discard()
     print(_summary(results, out))
     # unsandboxed candidates and flagged pairs (docs/SECURITY.md), after the summary, loudly
     for note in report.security_notes(meta, [{"renderer": r.renderer, "flags": r.flags} for r in results]):

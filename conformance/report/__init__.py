@@ -263,8 +263,23 @@ def _scene_list(results: list[dict], meta: dict) -> tuple[list[str], dict[str, d
 
 
 def _renderer_list(results: list[dict], meta: dict) -> list[str]:
+    """The run's renderers in the order the command named them, then any other in the results."""
     known = meta.get("renderers") if isinstance(meta.get("renderers"), dict) else {}
-    return list(dict.fromkeys([r["renderer"] for r in results] + [k for k in known if isinstance(k, str)]))
+    cfg = meta.get("config") if isinstance(meta.get("config"), dict) else {}
+    named = [k for k in cfg.get("renderers") or [] if isinstance(k, str)]
+    return list(dict.fromkeys(named + [r["renderer"] for r in results] + [k for k in known if isinstance(k, str)]))
+
+
+def scene_jobs(out: Path, img_root: Path, scenes: list[str], renderers: list[str], cells: dict,
+               topics: dict[str, str]) -> list[dict]:
+    """One drawing job per scene (:func:`conformance.report.assets.scene_assets`): its pairs'
+    results ``cells[(scene, renderer)]`` and where its images go (``img_root/<slug>``)."""
+    scene_slug = _unique(scenes)
+    rslug = _unique(renderers, reserved=("golden", "spectra"))
+    return [{"out": str(out), "img_dir": str(img_root / scene_slug[s]), "scene": s, "slug": scene_slug[s],
+             "aliasing": is_aliasing_scene(s, str(topics.get(s) or "")),
+             "pairs": [(rn, rslug[rn], frame_names(rn), cells[(s, rn)]) for rn in renderers if (s, rn) in cells]}
+            for s in scenes]
 
 
 def _renderer_rows(renderers: list[str], meta: dict, results: list[dict]) -> list[dict]:
@@ -316,11 +331,13 @@ def _run_rows(meta: dict) -> list[tuple[str, str]]:
     return [(k, "unknown" if v is None or v == "" else str(v)) for k, v in rows]
 
 
-def build(out: Path) -> Path:
+def build(out: Path, staged: Path | None = None) -> Path:
     """(Re)build the HTML report in ``out``; returns the path of ``index.html``.
 
     Writes into a fresh folder first and swaps ``images/``, ``scenes/`` and ``index.html``
-    in at the end, so a failed build leaves the previous report in place.
+    in at the end, so a failed build leaves the previous report in place. ``staged``: a
+    folder of scene images drawn while the run went on (:mod:`conformance.report.prefetch`),
+    reused like the previous build's where their key matches.
     """
     from conformance.report import assets
 
@@ -346,15 +363,9 @@ def build(out: Path) -> Path:
     (tmp / "scenes").mkdir()
     try:
         assets.write_colorbars(tmp / "images")
-        jobs = []
-        for s in scenes:
-            m = smeta.get(s, {})
-            jobs.append({
-                "out": str(out), "img_dir": str(tmp / "images" / scene_slug[s]), "scene": s,
-                "slug": scene_slug[s], "aliasing": is_aliasing_scene(s, str(m.get("topic") or "")),
-                "pairs": [(rn, rslug[rn], frame_names(rn), cells[(s, rn)]) for rn in renderers if (s, rn) in cells],
-            })
-        scene_assets = _scene_assets(out, tmp, jobs)
+        jobs = scene_jobs(out, tmp / "images", scenes, renderers, cells,
+                          {s: str(smeta.get(s, {}).get("topic") or "") for s in scenes})
+        scene_assets = _scene_assets(out, tmp, jobs, staged)
         env = _env()
         _write_scene_pages(tmp / "scenes", scenes, renderers, cells, smeta, meta, scene_assets, scene_slug, rslug, env)
         counts = {v: sum(1 for r in results if r.get("verdict") == v) for v in VERDICTS}
@@ -564,9 +575,10 @@ def _reuse(old: Path, new: Path, key: str) -> dict | None:
         return None
 
 
-def _scene_assets(out: Path, tmp: Path, jobs: list[dict]) -> list[dict]:
-    """Every scene's images and page data: reused from the previous build where nothing
-    they depend on changed (:func:`_job_key`), drawn (in worker processes) otherwise."""
+def _scene_assets(out: Path, tmp: Path, jobs: list[dict], staged: Path | None = None) -> list[dict]:
+    """Every scene's images and page data: reused from the previous build (or ``staged``)
+    where nothing they depend on changed (:func:`_job_key`), drawn (in worker processes)
+    otherwise."""
     import sys
 
     from conformance.report import assets
@@ -580,6 +592,8 @@ def _scene_assets(out: Path, tmp: Path, jobs: list[dict]) -> list[dict]:
             keys.append(None)
         if keys[i] is not None:
             results[i] = _reuse(out / "images" / job["slug"], Path(job["img_dir"]), keys[i])
+        if results[i] is None and keys[i] is not None and staged is not None:
+            results[i] = _reuse(staged / job["slug"], Path(job["img_dir"]), keys[i])
         if results[i] is None:
             todo.append(i)
     if todo:
@@ -588,13 +602,22 @@ def _scene_assets(out: Path, tmp: Path, jobs: list[dict]) -> list[dict]:
     for i, res in zip(todo, _map(assets.scene_assets, [jobs[i] for i in todo]), strict=True):
         results[i] = res
         if keys[i] is not None:
-            try:
-                d = Path(jobs[i]["img_dir"])
-                d.mkdir(parents=True, exist_ok=True)
-                (d / ASSETS_KEY_FILE).write_text(json.dumps({"key": keys[i], "result": res}, default=str))
-            except (OSError, ValueError, TypeError):
-                pass  # not reusable next time; this build is unaffected
+            remember_assets(Path(jobs[i]["img_dir"]), keys[i], res)
     return results
+
+
+def job_key(job: dict) -> str:
+    """:func:`_job_key` with the drawing code's digest (``OSError``: a frame file is unreadable)."""
+    return _job_key(job, _code_digest())
+
+
+def remember_assets(img_dir: Path, key: str, res: dict) -> None:
+    """Record in a scene's image folder what it was drawn from, for the next build to reuse."""
+    try:
+        img_dir.mkdir(parents=True, exist_ok=True)
+        (img_dir / ASSETS_KEY_FILE).write_text(json.dumps({"key": key, "result": res}, default=str))
+    except (OSError, ValueError, TypeError):
+        pass  # not reusable next time; this build is unaffected
 
 
 def _one_thread_per_worker() -> None:

@@ -25,6 +25,7 @@ import signal
 import subprocess
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import Executor, ThreadPoolExecutor
 from pathlib import Path
 
@@ -195,6 +196,8 @@ class _State:
     stop: threading.Event = dataclasses.field(default_factory=threading.Event)
     lock: threading.Lock = dataclasses.field(default_factory=threading.Lock)
     workers: list[Worker] = dataclasses.field(default_factory=list)
+    #: Called with each recorded result (the report draws a finished scene's images meanwhile).
+    on_result: Callable[[Result], None] | None = None
 
     def emit(self, r: Result) -> None:
         with self.lock:
@@ -203,6 +206,9 @@ class _State:
             self.emitted.append(r)
             self.file.append(r)
         self.progress.step(r)
+        if self.on_result is not None:
+            with contextlib.suppress(Exception):  # an observer's failure never costs a result
+                self.on_result(r)
 
 
 def _load_done(out: Path, cfg: dict, scenes: list[SceneFile]) -> tuple[str, bytes, list[dict]]:
@@ -238,13 +244,14 @@ def _load_done(out: Path, cfg: dict, scenes: list[SceneFile]) -> tuple[str, byte
 def run(scenes: list[SceneFile], renderers: list[str], out: Path, jobs: int = 1,
         timeout: float = DEFAULT_TIMEOUT_S, progress_stream=None, resume: bool = False,
         executor: Executor | None = None, retries: int = 0, expectations=None,
-        shard: str = "") -> tuple[list[Result], dict]:
+        shard: str = "", on_result: Callable[[Result], None] | None = None) -> tuple[list[Result], dict]:
     """Run every pair, write ``out/results.jsonl`` (streamed, signed) and ``out/run.json``.
 
     ``retries``: a pair that fails, errors, crashes or times out without an expectation
     saying so is rendered up to this many more times; if one passes, its verdict is
     ``flake``. ``expectations``: a :class:`conformance.ci.expectations.Expectations`
-    applied to every judged pair. ``resume``: see the module docstring.
+    applied to every judged pair. ``resume``: see the module docstring. ``on_result``:
+    called (in the thread that judged it) with every result recorded in this run.
 
     ``executor``: None (the default) runs each renderer in its own local worker process,
     ``jobs`` renderers at a time. A ``concurrent.futures``-style executor (``submit`` ->
@@ -256,11 +263,11 @@ def run(scenes: list[SceneFile], renderers: list[str], out: Path, jobs: int = 1,
     """
     with locked(out):
         return _run_locked(scenes, renderers, out, jobs, timeout, progress_stream, resume, executor, retries,
-                           expectations, shard)
+                           expectations, shard, on_result)
 
 
 def _run_locked(scenes, renderers, out, jobs, timeout, progress_stream, resume, executor, retries, expectations,
-                shard) -> tuple[list[Result], dict]:
+                shard, on_result=None) -> tuple[list[Result], dict]:
     from conformance.ci.expectations import Expectations
 
     expectations = expectations or Expectations()
@@ -285,7 +292,8 @@ def _run_locked(scenes, renderers, out, jobs, timeout, progress_stream, resume, 
     done = {(d["scene"], d["renderer"]): d for d in done_recs}
     todo = [(sf, r) for r in renderers for sf in scenes
             if (sf.name, r) not in done or executor is None]  # locally, kept pairs are checked per renderer
-    st = _State(results_file, Progress(sum(1 for sf, r in todo if (sf.name, r) not in done), progress_stream))
+    st = _State(results_file, Progress(sum(1 for sf, r in todo if (sf.name, r) not in done), progress_stream),
+                on_result=on_result)
     infos: dict[str, dict] = {}
     pair_args = (refs, out, timeout, retries, expectations, st.stop)
     try:

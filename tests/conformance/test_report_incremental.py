@@ -99,3 +99,36 @@ def test_a_damaged_record_or_missing_image_folder_is_redrawn(run_dir, tmp_path, 
     report.build(out)
     assert sorted(drawn) == sorted(SCENES)
     assert (out / "images" / "jaggies_point" / "golden.png").is_file()
+
+
+def test_images_drawn_during_the_run_are_the_builds(run_dir, tmp_path, drawn, capsys):
+    """conformance.report.prefetch: each scene drawn (in its thread) as soon as every renderer
+    has a result, with the candidate among them; the build then draws nothing and gives the
+    same bytes as a build from scratch; the staging folder is gone afterwards."""
+    from conformance.report.prefetch import Prefetch
+
+    out = tmp_path / "out"
+    scenes = select_scenes(SCENES)
+    staged = Prefetch(out, scenes, ["oracle", SHIFTED])
+    runner.run(scenes, ["oracle", SHIFTED], out, jobs=2, timeout=60, on_result=staged.result)
+    staged.close()
+    assert sorted(drawn) == sorted(SCENES) and staged.drawn == len(SCENES)  # drawn once each, by the prefetch
+    drawn.clear()
+    report.build(out, staged=staged.folder)
+    staged.discard()
+    assert drawn == [] and "drawing" not in capsys.readouterr().err
+    assert not (out / ".report-staged").exists()
+    prefetched = _snapshot(out)
+    shutil.rmtree(out / "images")
+    report.build(out)
+    assert sorted(drawn) == sorted(SCENES)
+    assert _snapshot(out) == prefetched
+
+
+def test_an_observer_that_raises_costs_no_result(tmp_path):
+    def boom(r):
+        raise RuntimeError("observer broke")
+
+    results, _ = runner.run(select_scenes(["triangle_coverage"]), ["oracle"], tmp_path / "out", on_result=boom)
+    assert [r.verdict for r in results] == ["pass"]
+    assert len((tmp_path / "out" / "results.jsonl").read_text().splitlines()) == 1
