@@ -130,6 +130,35 @@ def perspective_correct_derivatives(
     return a / b, (ax * b - a * bx) / b**2, (ay * b - a * by) / b**2
 
 
+def perspective_correct_derivatives_shared(
+    bary: ArrayLike, which: ArrayLike, tri_xy: ArrayLike, w: ArrayLike, values: ArrayLike
+) -> tuple[Array, Array, Array]:
+    """:func:`perspective_correct_derivatives` for points that share their triangles.
+
+    ``tri_xy`` (t, 3, 2), ``w`` (t, 3) and ``values`` (t, 3, k) are given once per
+    triangle and ``which`` (n,) names each point's; ``bary`` is (n, 3). The terms of one
+    triangle (``q = f_i / w_i``, ``1 / w_i``, the barycentric gradients and ``A_x``,
+    ``B_x``, ...) are computed once and gathered, the per-point ones as in the literal
+    form: the same operations on the same numbers, so the same results bit for bit (tested).
+    """
+    lam = np.asarray(bary, dtype=np.float64)
+    idx = np.asarray(which, dtype=np.int64)
+    w = np.asarray(w, dtype=np.float64)
+    v = np.asarray(values, dtype=np.float64)
+    gx, gy = screen_barycentric_gradients(tri_xy)
+    q = v / w[..., :, None]
+    inv_w = 1.0 / w
+
+    def lin(c: Array, x: Array) -> Array:
+        return np.einsum("...i,...ik->...k", c, x)
+
+    a = lin(lam, q[idx])
+    b = np.sum(lam * inv_w[idx], axis=-1)[..., None]
+    ax, ay = lin(gx, q)[idx], lin(gy, q)[idx]
+    bx, by = np.sum(gx * inv_w, -1)[idx, None], np.sum(gy * inv_w, -1)[idx, None]
+    return a / b, (ax * b - a * bx) / b**2, (ay * b - a * by) / b**2
+
+
 def perspective_correct(bary: ArrayLike, w: ArrayLike, dtype: type | np.dtype = np.float64) -> Array:
     """Perspective-correct barycentrics from screen-space ones and clip w.
 

@@ -14,7 +14,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from oracle.interpolate import perspective_correct, perspective_correct_derivatives
+from oracle.interpolate import (
+    perspective_correct,
+    perspective_correct_derivatives,
+    perspective_correct_derivatives_shared,
+)
 from oracle.pipeline.rasterization import screen_barycentric
 from oracle.pipeline.records import Fragments, Primitives, Raster, SurfacePoints
 from oracle.pipeline.variants import Variants, register
@@ -127,15 +131,46 @@ def fragments(pts: SurfacePoints, raster: Raster, prims: Primitives, sel, varian
     """One mesh's evaluations ``sel`` as :class:`Fragments` (raster data after the variant)."""
     pid = pts.pid[sel]
     lam, tri, w = _weights(variants, pts.lam[sel], raster.screen[pid], raster.w[pid])
-    return Fragments(prims.face[pid], pts.bary[sel], lam, tri, w, _attr_weights(variants, prims.weights[pid]))
+    return Fragments(prims.face[pid], pts.bary[sel], lam, tri, w, _attr_weights(variants, prims.weights[pid]),
+                     prim=pid)
 
 
-def texture_coords(mesh: Mesh, fr: Fragments) -> None:
-    """Perspective-correct (u, v) at each evaluation and its exact screen derivatives."""
+def texture_coords_literal(mesh: Mesh, fr: Fragments) -> None:
+    """Perspective-correct (u, v) at each evaluation and its exact screen derivatives,
+    every term evaluated per evaluation (the form :func:`texture_coords` is tested against)."""
     uv_src = mesh.uvs[mesh.indices[fr.face]]  # (n, 3, 2)
     uv_raster = np.einsum("nki,nij->nkj", fr.weights, uv_src)
     fr.uv, ddx, ddy = perspective_correct_derivatives(fr.lam, fr.tri_xy, fr.w, uv_raster)
     fr.duv = np.concatenate([ddx, ddy], axis=1)
+
+
+def texture_coords(mesh: Mesh, fr: Fragments) -> None:
+    """:func:`texture_coords_literal` with the terms that depend only on the raster triangle
+    (its vertices' (u, v), u/w, 1/w and barycentric gradients) computed once per triangle
+    drawn and gathered: the same operations on the same numbers, so the same bits (tested).
+    A 2-triangle textured quad over 16k fragments: 7.9 -> 2.7 ms of CPU."""
+    if fr.prim is None or len(fr.prim) == 0:
+        texture_coords_literal(mesh, fr)
+        return
+    drawn, which, first = _per_triangle(fr.prim)
+    uv_src = mesh.uvs[mesh.indices[fr.face[first]]]  # (t, 3, 2), one row per triangle drawn
+    uv_raster = np.einsum("nki,nij->nkj", fr.weights[first], uv_src)
+    fr.uv, ddx, ddy = perspective_correct_derivatives_shared(fr.lam, which, fr.tri_xy[first], fr.w[first],
+                                                             uv_raster)
+    fr.duv = np.concatenate([ddx, ddy], axis=1)
+
+
+def _per_triangle(prim: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+    """The triangles drawn, each evaluation's index among them, and each one's first evaluation."""
+    present = np.zeros(int(prim.max()) + 1, dtype=bool)
+    present[prim] = True
+    drawn = np.flatnonzero(present)
+    slot = np.zeros(len(present), dtype=np.int64)
+    slot[drawn] = np.arange(len(drawn))
+    which = slot[prim]
+    first = np.empty(len(drawn), dtype=np.int64)
+    first[which[::-1]] = np.arange(len(prim) - 1, -1, -1)
+    return drawn, which, first
 
 
 def interpolate(fr: Fragments, mesh: Mesh, attr: NDArray) -> NDArray:

@@ -73,6 +73,7 @@ class Fragments:
     tri_xy: NDArray[np.float64]  # (n, 3, 2) raster triangle, pixels (exact)
     w: NDArray[np.float64]  # (n, 3) clip w of the raster triangle
     weights: NDArray[np.float64]  # (n, 3, 3) raster vertices as weights of source vertices
+    prim: NDArray[np.int64] | None = None  # (n,) raster triangle (tri_xy, w, weights are its own)
     uv: NDArray[np.float64] | None = None  # (n, 2) texture coordinates, when textured
     duv: NDArray[np.float64] | None = None  # (n, 4) du/dx, dv/dx, du/dy, dv/dy (uv units per pixel)
     normal: NDArray[np.float64] | None = None  # (n, 3) interpolated vertex normal, normalized

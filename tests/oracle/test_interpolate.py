@@ -139,3 +139,19 @@ def test_float32_interpolation_is_float32_and_within_its_rounding():
     # float32 spacing at 990 is 6.1e-5: a depth difference of 1e-4 there is two ulps
     assert abs(float(got32[0]) - want) <= 3 * np.spacing(np.float32(990.0))
     assert abs(float(I.interpolate(b, vals)[0]) - want) <= 1e-12
+
+
+def test_shared_triangle_derivatives_are_bit_identical_to_the_literal_form():
+    """perspective_correct_derivatives_shared (terms per triangle, gathered) against the
+    per-point literal form: random triangles, many points each, near-degenerate w ratios."""
+    rng = np.random.default_rng(7)
+    t, n = 9, 4000
+    tri = rng.uniform(-50, 250, size=(t, 3, 2))
+    w = rng.uniform(0.01, 40.0, size=(t, 3))
+    vals = rng.normal(size=(t, 3, 2)) * rng.uniform(1, 1e4, size=(t, 1, 1))
+    which = rng.integers(0, t, size=n)
+    lam = rng.dirichlet([1.0, 1.0, 1.0], size=n)
+    got = I.perspective_correct_derivatives_shared(lam, which, tri, w, vals)
+    want = I.perspective_correct_derivatives(lam, tri[which], w[which], vals[which])
+    for g, e in zip(got, want, strict=True):
+        assert g.dtype == e.dtype and np.array_equal(g, e)

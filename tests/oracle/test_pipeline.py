@@ -260,3 +260,35 @@ def test_nearly_collinear_triangles_take_their_centroid_depth_in_both_z_buffers(
     assert np.array_equal(za, zb) and np.array_equal(pa, pb)
     assert (pa >= 0).sum() >= 1
     assert np.allclose(za[pa >= 0], 0.5, rtol=0, atol=1e-15)  # the centroid's depth (0.1 + 0.5 + 0.9) / 3
+
+
+@pytest.mark.parametrize("name,change", [("texture_perspective_correct", ""), ("texture_minification_trilinear", ""),
+                                         ("texture_grazing", ""), ("normal_mapping", ""),
+                                         ("texture_perspective_correct", "msaa4"),
+                                         ("texture_perspective_correct", "clipped")])
+def test_texture_coords_per_triangle_equal_the_literal_form(name, change, monkeypatch):
+    """The pipeline's texture_coords (terms once per raster triangle) against
+    texture_coords_literal (every term per evaluation): the whole frame, AOVs included, bit
+    for bit, on textured and detail-normal scenes, with MSAA, and with the textured plane
+    cut by the near plane (clipped pieces share a source face but not their terms)."""
+    import dataclasses
+
+    import oracle.pipeline as P
+    from conformance.scene import load_scene
+    from oracle.pipeline import interpolation as I
+
+    sc = load_scene(name).scene
+    if change == "msaa4":
+        sc = dataclasses.replace(sc, samples="msaa4")
+    if change == "clipped":
+        (mesh,) = sc.meshes
+        world = np.c_[mesh.positions, np.ones(len(mesh.positions))] @ mesh.model.T
+        depth = -(world @ sc.camera.view().T)[:, 2]
+        assert depth.min() < np.median(depth) < depth.max()  # the near plane cuts the plane
+        sc = dataclasses.replace(sc, camera=dataclasses.replace(sc.camera, near=float(np.median(depth))))
+    fast = P.render(sc)
+    monkeypatch.setattr(P, "texture_coords", I.texture_coords_literal)
+    literal = P.render(sc)
+    assert np.array_equal(fast.color, literal.color)
+    for k in literal.aovs:
+        assert np.array_equal(fast.aovs[k], literal.aovs[k], equal_nan=True), k
