@@ -1,11 +1,13 @@
 """The harness's own cost in ``conformance run``: wall time minus the renders' time.
 
-    python tests/benchmarks/harness_overhead.py OUT RENDERERS [--jobs N] [--again] [RENDERERS ...]
+    python tests/benchmarks/harness_overhead.py OUT RENDERERS [--jobs N] [--first-run] [--again] [RENDERERS ...]
 
 runs ``conformance run --renderer RENDERERS --out OUT/<n> --jobs N`` once per renderer
 list given (goldens present, the report included), in turn, into an empty folder
-(``--again``: then once more into the same folder, as a re-run into ``reports/latest``
-is, where the report redraws only what changed), and prints a docs/BENCHMARKS.md
+(``--first-run``: first as on a new machine, with HOME and XDG_CACHE_HOME in a new empty
+folder, so that no generated texture, mesh, remembered judgement or Mitsuba kernel is
+cached; ``--again``: then once more into the same folder, as a re-run into
+``reports/latest`` is, where the report redraws only what changed), and prints a docs/BENCHMARKS.md
 table: per run the wall time, the sum of the renders' ``time_s`` (results.jsonl: the
 time of ``render(scene)`` in the renderer's worker process), per renderer its pairs and
 render time, the overhead ``wall - sum`` and its ratio to the sum (the target: at most
@@ -21,6 +23,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -30,14 +33,18 @@ def _conformance() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "conformance.cli"]
 
 
-def measure(out: Path, renderers: str, jobs: int, fresh: bool = True) -> dict:
-    """One ``conformance run``: wall time, render times per renderer, run loop time, load."""
+def measure(out: Path, renderers: str, jobs: int, fresh: bool = True, home: Path | None = None) -> dict:
+    """One ``conformance run``: wall time, render times per renderer, run loop time, load
+    (``home``: HOME and XDG_CACHE_HOME for the run, as on a machine that never ran it)."""
     if fresh:
         shutil.rmtree(out, ignore_errors=True)
+    env = dict(os.environ)
+    if home is not None:
+        env.update(HOME=str(home), XDG_CACHE_HOME=str(home / ".cache"))
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
     p = subprocess.run([*_conformance(), "run", "--renderer", renderers, "--out", str(out), "--jobs", str(jobs)],
-                       capture_output=True, text=True)
+                       capture_output=True, text=True, env=env)
     wall = time.perf_counter() - t0
     if p.returncode not in (0, 1):
         sys.exit(f"conformance run --renderer {renderers} failed ({p.returncode}):\n{p.stderr[-2000:]}")
@@ -49,7 +56,8 @@ def measure(out: Path, renderers: str, jobs: int, fresh: bool = True) -> dict:
         if r.get("time_s") is not None:
             per.setdefault(r["renderer"], []).append(float(r["time_s"]))
     loop = json.loads((out / "run.json").read_text()).get("total_time_s")
-    return {"renderers": renderers + ("" if fresh else " (again)"), "jobs": jobs, "wall": wall, "per": per, "loop": loop,
+    label = " (first run on the machine)" if home is not None else "" if fresh else " (again)"
+    return {"renderers": renderers + label, "jobs": jobs, "wall": wall, "per": per, "loop": loop,
             "verdicts": verdicts, "load": (load0, os.getloadavg()[0])}
 
 
@@ -74,9 +82,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("renderers", nargs="+", help="comma-separated renderer lists, one run each")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--again", action="store_true", help="also re-run each into the same folder")
+    ap.add_argument("--first-run", action="store_true", help="first run each with empty caches (a new HOME)")
     a = ap.parse_args(argv)
     runs = []
     for i, r in enumerate(a.renderers):
+        if a.first_run:
+            with tempfile.TemporaryDirectory(prefix="gfx-oracle-first-run-") as home:
+                runs.append(measure(a.out / str(i), r, a.jobs, home=Path(home)))
         runs.append(measure(a.out / str(i), r, a.jobs))
         if a.again:
             runs.append(measure(a.out / str(i), r, a.jobs, fresh=False))
