@@ -11,6 +11,18 @@ renderer spec and the renderer's reported configuration are what they were; it r
 folder whose run configuration (:func:`run_config`) differs. Ctrl-C stops the run: the
 pairs in flight are dropped (never recorded), every finished pair stays, and
 :class:`KeyboardInterrupt` reaches the caller (the CLI exits 130).
+
+One render ahead: locally, each renderer's thread sends the next pair's scene to its
+worker (:meth:`Worker.start_render`) as soon as the current pair's answer is in and
+before that frame is judged, so the worker renders while the judge judges; a reader
+thread takes each answer when it arrives (a candidate's time is send -> arrival, never
+the judging before it) and kills the worker at the deadline. Only a pair that renders
+(not kept by ``--resume``, not n/a) is sent ahead, only to a live worker (after a crash or
+timeout the next pair restarts it, as before), at most one at a time. A retry waits for
+the render sent ahead and keeps its answer for its own pair, then re-renders on the same
+worker: the overlap stays for ``--retries`` runs, at the price of the retry coming after
+the next scene's render instead of right after the failed one. A stopped run drops the
+render in flight (:meth:`Worker.stop`).
 """
 
 from __future__ import annotations
@@ -38,7 +50,7 @@ from conformance.judging.judge import attribute, check_frame, reference, referen
 from conformance.runner import record, sandbox
 from conformance.runner.progress import Progress
 from conformance.runner.record import FAILURES, Result, ResultsFile
-from conformance.runner.worker import DEFAULT_TIMEOUT_S, Worker
+from conformance.runner.worker import DEFAULT_TIMEOUT_S, Render, Worker
 from conformance.scene import SceneFile
 from oracle import __version__
 from oracle.scene import Frame
@@ -364,30 +376,8 @@ def _probe(renderers: list[str], out: Path | None = None) -> dict[str, Worker]:
 
 
 def _run_local(st: _State, started: dict, renderers, todo, done, infos, jobs, pair_args) -> None:
-    def one_renderer(spec: str) -> None:
-        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})  # workers started here ignore Ctrl-C
-        w = started.pop(spec, None) or start_worker(spec, pair_args[1])  # pair_args[1]: the output folder
-        st.workers.append(w)
-        infos[spec] = worker_info(w)
-        cfg = config_hash(infos[spec])
-        try:
-            if w.conventions_error:  # a renderer's declaration is invalid: the run stops (exit 2)
-                st.stop.set()
-                raise ConventionsError(w.conventions_error)
-            for sf, r in todo:
-                if r != spec or st.stop.is_set():
-                    continue
-                old = done.get((sf.name, spec))
-                if old is not None and old.get("config_hash") == cfg:
-                    with st.lock:
-                        st.kept.append(pair_args[4].apply(Result.from_dict(old), w.info))
-                    continue
-                st.emit(pair(w, spec, sf, *pair_args))
-        finally:
-            w.stop()
-
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as ex:
-        futs = [ex.submit(one_renderer, s) for s in renderers]
+        futs = [ex.submit(_one_renderer, st, started, s, todo, done, infos, pair_args) for s in renderers]
         try:
             for f in futs:
                 f.result()
@@ -397,12 +387,70 @@ def _run_local(st: _State, started: dict, renderers, todo, done, infos, jobs, pa
             raise
 
 
+def _one_renderer(st: _State, started: dict, spec: str, todo, done, infos, pair_args) -> None:
+    """Every pair of one renderer, in order, on one worker, each next render sent before
+    the current frame is judged (see the module docstring)."""
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})  # workers started here ignore Ctrl-C
+    refs, out, timeout, expectations = pair_args[0], pair_args[1], pair_args[2], pair_args[4]
+    w = started.pop(spec, None) or start_worker(spec, out)
+    st.workers.append(w)
+    infos[spec] = worker_info(w)
+    cfg = config_hash(infos[spec])
+    ahead: dict[str, Render] = {}  # scene name -> its render, sent ahead
+
+    def kept(sf: SceneFile) -> dict | None:
+        old = done.get((sf.name, spec))
+        return old if old is not None and old.get("config_hash") == cfg else None
+
+    try:
+        if w.conventions_error:  # a renderer's declaration is invalid: the run stops (exit 2)
+            st.stop.set()
+            raise ConventionsError(w.conventions_error)
+        mine = [sf for sf, r in todo if r == spec]
+        for i, sf in enumerate(mine):
+            if st.stop.is_set():
+                break
+            old = kept(sf)
+            if old is not None:
+                with st.lock:
+                    st.kept.append(expectations.apply(Result.from_dict(old), w.info))
+                continue
+
+            def send_next(later: list[SceneFile] = mine[i + 1:]) -> None:
+                # the next pair that renders (not kept, not n/a), on a live worker only: a
+                # restart stays where it was, after this pair is recorded with its worker's info;
+                # one render ahead at most (a pair that did not render leaves the one sent before)
+                if ahead or st.stop.is_set() or not w.alive():
+                    return
+                nxt = next((x for x in later if kept(x) is None and not _no_render(w, x, refs[x.name])), None)
+                if nxt is not None:
+                    ahead[nxt.name] = w.start_render(nxt.scene, timeout)
+
+            st.emit(pair(w, spec, sf, *pair_args, pending=ahead.pop(sf.name, None), then=send_next))
+    finally:
+        w.stop()  # a render still in flight (stopped run) is dropped
+
+
 def pair(w: Worker, spec: str, sf: SceneFile, refs: dict, out: Path, timeout: float, retries: int,
-         expectations, stop: threading.Event | None = None) -> Result:
+         expectations, stop: threading.Event | None = None, pending: Render | None = None,
+         then: Callable[[], None] | None = None) -> Result:
     """One pair with retries and expectations: the Result the judge records (no retry
-    once ``stop`` is set)."""
+    once ``stop`` is set).
+
+    ``pending``: this pair's first render, already sent (:meth:`Worker.start_render`).
+    ``then``: called once, as soon as the first render's answer is in and before it is
+    judged (the run loop sends the next pair's scene there). A retry re-renders on the same
+    worker after any render in flight there has finished; that render's answer is kept.
+    """
     ref = refs[sf.name]
-    res = render_and_judge(w, spec, sf, ref, out, timeout)
+    once = [then] if then is not None else []
+
+    def after() -> None:
+        if once:
+            once.pop()()
+
+    res = render_and_judge(w, spec, sf, ref, out, timeout, pending=pending, then=after)
+    after()  # a pair that did not render (n/a, unavailable, no golden)
     tries, first = 1, res
     if not expectations.expects_failure(sf.name, spec, w.info):
         while res.verdict in FAILURES and tries <= retries and not (stop and stop.is_set()):
@@ -435,18 +483,30 @@ def _same_frame(a: Frame, b: Frame) -> bool:
                 and np.array_equal(a.aovs.get("mask"), b.aovs.get("mask")))
 
 
-def render_and_judge(w: Worker, spec: str, sf: SceneFile, ref: tuple[Frame, str], out: Path,
-                     timeout: float) -> Result:
-    base = {"scene": sf.name, "renderer": spec, "reference": ref[1]}
+def _no_render(w: Worker, sf: SceneFile, ref: tuple[Frame, str]) -> tuple[str, str] | None:
+    """(verdict, message) of a pair that is decided without a render, else None."""
     if ref[0] is None:  # the golden failed its sha256 or pin: ref[1] names the file
-        return Result(**base, verdict="error", message=ref[1])
+        return "error", ref[1]
     if not w.available:
-        return Result(**base, verdict="unavailable", message=w.reason)
+        return "unavailable", w.reason
     missing = [c for c in sf.requires if c not in w.capabilities]
     if missing:
-        return Result(**base, verdict="n/a", message=f"renderer lacks: {', '.join(missing)}")
-    kind, payload, dt = w.render(sf.scene, timeout)
+        return "n/a", f"renderer lacks: {', '.join(missing)}"
+    return None
+
+
+def render_and_judge(w: Worker, spec: str, sf: SceneFile, ref: tuple[Frame, str], out: Path,
+                     timeout: float, pending: Render | None = None, then: Callable[[], None] | None = None) -> Result:
+    """Render ``sf`` on ``w`` (or collect ``pending``, its render already sent), call
+    ``then()`` once the answer is in, and judge the frame."""
+    base = {"scene": sf.name, "renderer": spec, "reference": ref[1]}
+    decided = _no_render(w, sf, ref)
+    if decided is not None:
+        return Result(**base, verdict=decided[0], message=decided[1])
+    kind, payload, dt = w.collect(pending) if pending is not None else w.render(sf.scene, timeout)
     base["flags"] = list(getattr(w, "flags", []))
+    if then is not None:
+        then()
     if kind in ("timeout", "crash"):
         return Result(**base, verdict=kind, message=str(payload).strip(), time_s=dt)
     if kind == "error":

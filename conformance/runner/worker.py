@@ -11,6 +11,11 @@ in the format of :mod:`conformance.runner.transport`: the judge sends its own pi
 (dtype, shape, finiteness) before anything else sees them. Nothing a worker sends is ever
 unpickled. Every read and write has a deadline, so no worker (nor a process it left
 holding a pipe) can hang the judge.
+
+A render is sent (:meth:`Worker.start_render`) and collected (:meth:`Worker.collect`)
+apart, so the judge can do other work meanwhile: the scene is written at once, and a
+reader thread times the answer when it arrives and kills the worker at the deadline;
+:meth:`Worker.render` is the two in one call.
 """
 
 from __future__ import annotations
@@ -24,7 +29,9 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -103,6 +110,8 @@ class Worker:
         self.conventions = conventions.DEFAULT
         #: Why its declaration is invalid ("" when it is fine): a usage error, the run stops.
         self.conventions_error = ""
+        #: The render sent and not yet collected (:meth:`start_render`), if any.
+        self._inflight: Render | None = None
 
     # ------------------------------------------------------------------ starting
     def _plan(self, tmp: Path, afd_args: list[str]) -> tuple[list[str], dict[str, str], str]:
@@ -240,7 +249,12 @@ class Worker:
         self.tmp = None
 
     def kill(self) -> None:
-        """Kill the worker and everything it started (its PID namespace, or its process group)."""
+        """Kill the worker and everything it started (its PID namespace, or its process group);
+        a render in flight is dropped (its reader thread waited for)."""
+        self._abandon()
+        self._kill()
+
+    def _kill(self) -> None:
         if self.proc is not None:
             try:
                 os.killpg(self.proc.pid, signal.SIGKILL)
@@ -256,7 +270,9 @@ class Worker:
         self._cleanup_tmp()
 
     def stop(self) -> None:
-        """Ask the worker to close its renderer and exit; kill it after STOP_TIMEOUT_S."""
+        """Ask the worker to close its renderer and exit; kill it after STOP_TIMEOUT_S (at
+        once if a render is in flight: that render is dropped)."""
+        self._abandon()
         if self.proc is not None and self.proc.poll() is None and self.wfd >= 0:
             try:
                 data = pickle.dumps(("stop",))
@@ -267,41 +283,144 @@ class Worker:
         self.kill()
 
     # ------------------------------------------------------------------ rendering
+    def alive(self) -> bool:
+        """Whether the worker process is running (a render sent now needs no restart)."""
+        return self.proc is not None and self.proc.poll() is None
+
     def render(self, scene: Scene, timeout: float) -> tuple[str, Any, float]:
         """``("frame", Frame, seconds)`` or ``("error", message, seconds)``; the frame is
-        already checked (dtype, shape, finiteness). ``flags`` says what it was flagged for."""
-        self.flags = []
-        if self.proc is None or self.proc.poll() is not None:
+        already checked (dtype, shape, finiteness). ``flags`` says what it was flagged for.
+        :meth:`start_render` then :meth:`collect`."""
+        return self.collect(self.start_render(scene, timeout))
+
+    def start_render(self, scene: Scene, timeout: float) -> Render:
+        """Send ``scene`` to the worker and return; a reader thread takes the answer as it
+        arrives (the render's time ends there) and kills the worker at the deadline (send
+        time + ``timeout``) or on a protocol error. One render at a time: a render still in
+        flight is waited for first (its answer stays in its :class:`Render`). A dead worker
+        is restarted here, as :meth:`render` always did."""
+        self._settle()
+        if not self.alive():
             self.kill()
             self.start()
             if not self.available:
-                return "error", f"renderer could not be restarted: {self.reason}", 0.0
-        t0 = time.perf_counter()
-        deadline = time.monotonic() + timeout
+                r = Render(scene, timeout)
+                r.result = ("error", f"renderer could not be restarted: {self.reason}", 0.0)
+                return r
+        r = Render(scene, timeout)
+        # sent from this thread (the worker is idle, reading): the reader thread only waits
+        r.result = self._guarded(r, self._send)
+        if r.result is None:
+            r.thread = threading.Thread(target=self._receive_into, args=(r,), name=f"render {self.spec}",
+                                        daemon=True)
+            self._inflight = r
+            r.thread.start()
+        return r
+
+    def collect(self, r: Render) -> tuple[str, Any, float]:
+        """The answer of a :meth:`start_render` (waiting for it if it has not arrived);
+        sets ``flags`` to that render's."""
+        r.wait()
+        if self._inflight is r:
+            self._inflight = None
+        self.flags = list(r.flags)
+        if r.raised is not None:  # not a renderer's fault (e.g. a scene that does not pickle): the caller's
+            raise r.raised
+        assert r.result is not None
+        return r.result
+
+    def _settle(self) -> None:
+        """Wait for the render in flight, if any (called by the worker's owner only)."""
+        r, self._inflight = self._inflight, None
+        if r is not None:
+            r.wait()
+
+    def _abandon(self) -> None:
+        """Drop the render in flight: kill the process (only signal it, its reader thread
+        cleans up) and wait for that thread; a no-op from the reader thread itself."""
+        r = self._inflight
+        if r is None or r.thread is None or r.thread is threading.current_thread():
+            return
+        proc = self.proc
+        if proc is not None and not r.done() and proc.poll() is None:  # never signal a reaped pid
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+            try:
+                proc.kill()
+            except OSError:
+                pass
+        self._settle()
+
+    def _receive_into(self, r: Render) -> None:
+        """The reader thread of one render: read the answer with the render's deadline and
+        store it in ``r`` (a worker at fault is killed here, at once)."""
         try:
-            data = pickle.dumps(("render", scene), protocol=pickle.HIGHEST_PROTOCOL)
-            transport.write_all(self.wfd, len(data).to_bytes(8, "big") + data, deadline)
-            doc = transport.read_message(self.rfd, deadline)
-            self.flags = [*self.start_flags, *transport.flags_of(doc)]
-            # the judge's own clock for a candidate (a reported time is its word); a trusted
-            # built-in's own measurement leaves the transfer out
-            dt = time.perf_counter() - t0
-            if sandbox.trusted(self.spec):
-                dt = transport.number(doc.get("time_s"), dt)
-            if doc["kind"] == "error":
-                return "error", str(doc.get("message", ""))[:20000], dt
-            if doc["kind"] != "frame":
-                raise transport.ProtocolError(f"unexpected message kind {doc['kind']!r}")
-            return "frame", transport.frame_from(doc, self.rfd, deadline, scene.height, scene.width), dt
+            r.result = self._guarded(r, self._receive)
+        except BaseException as e:  # noqa: BLE001 - re-raised in the owner's thread by collect
+            r.raised = e
+
+    def _send(self, r: Render) -> None:
+        data = pickle.dumps(("render", r.scene), protocol=pickle.HIGHEST_PROTOCOL)
+        transport.write_all(self.wfd, len(data).to_bytes(8, "big") + data, r.deadline)
+
+    def _receive(self, r: Render) -> tuple[str, Any, float]:
+        doc = transport.read_message(self.rfd, r.deadline)
+        r.arrived = time.perf_counter()
+        r.flags = [*self.start_flags, *transport.flags_of(doc)]
+        # the judge's own clock for a candidate (a reported time is its word): send ->
+        # arrival, taken in the reader thread, whatever the judge is busy with; a trusted
+        # built-in's own measurement leaves the transfer out
+        dt = r.arrived - r.sent
+        if sandbox.trusted(self.spec):
+            dt = transport.number(doc.get("time_s"), dt)
+        if doc["kind"] == "error":
+            return "error", str(doc.get("message", ""))[:20000], dt
+        if doc["kind"] != "frame":
+            raise transport.ProtocolError(f"unexpected message kind {doc['kind']!r}")
+        return "frame", transport.frame_from(doc, self.rfd, r.deadline, r.scene.height, r.scene.width), dt
+
+    def _guarded(self, r: Render, step: Callable[[Render], Any]) -> Any:
+        """``step(r)``, or the error answer of a worker that timed out, sent a bad frame,
+        broke the protocol or died (killed, but for a bad frame: the stream is intact)."""
+        try:
+            return step(r)
         except transport.Deadline:
-            self.kill()
-            return "error", f"timed out after {timeout:g} s (killed)", time.perf_counter() - t0
+            self._kill()
+            return "error", f"timed out after {r.timeout:g} s (killed)", time.perf_counter() - r.sent
         except transport.BadFrame as e:
-            return "error", str(e), time.perf_counter() - t0
+            return "error", str(e), time.perf_counter() - r.sent
         except transport.ProtocolError as e:
-            self.kill()
-            return "error", f"renderer process broke the protocol: {e} (killed)", time.perf_counter() - t0
+            self._kill()
+            return "error", f"renderer process broke the protocol: {e} (killed)", time.perf_counter() - r.sent
         except (EOFError, OSError):
             code = self._exit_code()
-            self.kill()
-            return "error", f"renderer process crashed (exit code {code})", time.perf_counter() - t0
+            self._kill()
+            return "error", f"renderer process crashed (exit code {code})", time.perf_counter() - r.sent
+
+
+class Render:
+    """One render sent to a :class:`Worker`: the scene, when it was sent (``sent``,
+    ``time.perf_counter``), its deadline (``deadline`` = send time + timeout, on
+    ``time.monotonic``), and once its reader thread is done, the answer (``result``, as
+    :meth:`Worker.render` returns it), its flags and when it arrived (``arrived``)."""
+
+    def __init__(self, scene: Scene, timeout: float) -> None:
+        self.scene, self.timeout = scene, timeout
+        self.sent = time.perf_counter()
+        self.deadline = time.monotonic() + timeout
+        self.arrived: float | None = None
+        self.result: tuple[str, Any, float] | None = None
+        self.flags: list[str] = []
+        self.raised: BaseException | None = None
+        self.thread: threading.Thread | None = None
+
+    def done(self) -> bool:
+        """Whether the answer (or the reason there is none) is in."""
+        return self.thread is None or not self.thread.is_alive()
+
+    def wait(self) -> None:
+        """Wait for the reader thread (it ends by the deadline: it kills the worker then)."""
+        if self.thread is not None:
+            self.thread.join()

@@ -47,6 +47,15 @@ class CrashesOnCube(Good):
         return render(scene)
 
 
+class HangsOnCube(Good):
+    name = "hangs_on_cube"
+
+    def render(self, scene):
+        if scene.name == "cube_depth":
+            time.sleep(3600)
+        return render(scene)
+
+
 class WrongShape(Good):
     name = "wrong_shape"
 
@@ -86,6 +95,15 @@ class ShiftedPixelCenter(Good):
         f = render(scene)
         return Frame(color=np.roll(f.color, 1, axis=1), depth=np.roll(f.depth, 1, axis=1),
                      aovs={"mask": np.roll(f.aovs["mask"], 1, axis=1)})
+
+
+class WrongOnTriangle(ShiftedPixelCenter):
+    """One pixel off on triangle_coverage, every time; right on every other scene."""
+
+    name = "wrong_on_triangle"
+
+    def render(self, scene):
+        return super().render(scene) if scene.name == "triangle_coverage" else render(scene)
 
 
 class NoDepth(Good):
