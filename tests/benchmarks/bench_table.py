@@ -13,9 +13,10 @@ Median ms per frame for each renderer and scene, the ratios oracle / pyrender an
 oracle / mitsuba from that one run, and their geometric means over the scenes both
 renderers of a ratio draw (a pair the benchmark skipped, a renderer lacking a capability
 the scene needs, is ``n/a``). ``harness ms``: what ``conformance run`` spends on one
-oracle pair of the scene besides rendering it (``test_harness``: load, reference, save,
-check, judge), and the "fastest" column is the oracle's ratio to the faster of pyrender
-and Mitsuba where either draws the scene (the 5x target).
+pair of the scene besides rendering it, per renderer (``test_harness``: load, reference,
+save, check, judge; ``-`` where the renderer does not draw the scene), and the
+"fastest" column is the oracle's ratio to the faster of pyrender and Mitsuba where
+either draws the scene (the 5x target).
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ def table(doc: dict) -> str:
         info[e["scene"]] = e
     scenes = sorted(info, key=lambda s: (s.endswith("@512"), s))
     rows = ["| scene | pixels | triangles | oracle ms | pyrender ms | mitsuba ms | oracle / pyrender | "
-            "oracle / mitsuba | oracle / fastest | harness ms |",
+            "oracle / mitsuba | oracle / fastest | harness ms: oracle / pyrender / mitsuba |",
             "|---|---|---|---|---|---|---|---|---|---|"]
     logs: dict[str, list[float]] = {"pyrender": [], "mitsuba": []}
     worst: list[tuple[float, str]] = []
@@ -62,7 +63,8 @@ def table(doc: dict) -> str:
             worst.append((q, s))
         else:
             cells.append("-")
-        cells.append(f"{med[(s, 'harness')] * 1e3:.1f}" if (s, "harness") in med else "-")
+        hs = [med.get((s, f"harness {r}")) for r in RENDERERS]
+        cells.append(" / ".join("-" if h is None else f"{h * 1e3:.0f}" for h in hs) if any(hs) else "-")
         rows.append("| " + " | ".join(cells) + " |")
     out = "\n".join(rows) + "\n\n"
     for r, v in logs.items():
@@ -72,9 +74,10 @@ def table(doc: dict) -> str:
     over = sorted((w for w in worst if w[0] > 5.0 and not w[1].endswith("@512")), reverse=True)
     out += (f"oracle / fastest real renderer above 5x: {len(over)} scenes"
             + (": " + ", ".join(f"{s} {q:.1f}x" for q, s in over) if over else "") + "\n")
-    for r in (*RENDERERS, "harness"):
-        tot = sum(t for (s, rr), t in med.items() if rr == r and not s.endswith("@512"))
-        out += f"one frame of every scene it draws: {r} {tot:.2f} s\n"
+    for what, key in (("one frame of every scene it draws", ""), ("the harness around each of those pairs", "harness ")):
+        for r in RENDERERS:
+            tot = sum(t for (s, rr), t in med.items() if rr == key + r and not s.endswith("@512"))
+            out += f"{what}: {r} {tot:.2f} s\n"
     return out
 
 

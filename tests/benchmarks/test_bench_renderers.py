@@ -6,11 +6,12 @@ lacks is skipped (the runner's ``n/a``); the oracle renders every scene.
 ``sphere_blinn_phong@512`` is the scene at 512^2, the target of docs/BENCHMARKS.md
 (oracle at most 3x pyrender's time per frame at 1 sample).
 
-``test_harness`` times, per scene, what ``conformance run`` does around one oracle pair
-besides rendering it (docs/BENCHMARKS.md's harness column): load the scene file, read
-its reference (the golden), save the reference and the frame, check and judge the frame
-against the reference for the oracle's conventions (the frame is rendered beforehand,
-outside the timed region; attribution runs only for failing pairs and is not timed)."""
+``test_harness`` times, per scene and renderer, what ``conformance run`` does around one
+pair besides rendering it (docs/BENCHMARKS.md's harness column): load the scene file,
+read its reference (the golden), save the reference and the frame, check and judge the
+frame against the reference for the renderer's declared conventions, as on a first run
+(no remembered judgement). The frame is rendered beforehand, outside the timed region;
+attribution runs only for failing pairs and is not timed."""
 
 from __future__ import annotations
 
@@ -22,7 +23,6 @@ from conformance.judging import conventions
 from conformance.judging.judge import check_frame, judge, reference, reference_for
 from conformance.runner.loop import save_frame
 from conformance.scene import load_scene, scene_names
-from oracle import pipeline
 
 RENDERERS = ["oracle", "pyrender", "mitsuba"]
 SCENES = [*scene_names(), "sphere_blinn_phong@512"]
@@ -53,21 +53,30 @@ def test_render(benchmark, renderers, spec, scene_name):  # noqa: F811 - the fix
 
 
 @pytest.mark.parametrize("scene_name", scene_names())
-def test_harness(benchmark, tmp_path, scene_name):
-    frame = pipeline.render(load_scene(scene_name).scene)
+@pytest.mark.parametrize("spec", RENDERERS)
+def test_harness(benchmark, tmp_path, renderers, spec, scene_name):  # noqa: F811 - the fixture
+    r, ok, why = renderers.get(spec)
+    if not ok:
+        require(False, f"{spec} unavailable: {why}")
+    sc = load_scene(scene_name).scene
+    missing = [c for c in sc.requires if c not in r.capabilities]
+    if missing:
+        pytest.skip(f"n/a: {spec} lacks {', '.join(missing)}")
+    frame = r.render(sc)
+    declared = conventions.of_renderer(r, spec)
 
     def pair():
         sf = load_scene(scene_name)
         ref = reference(sf)
         save_frame(tmp_path, sf.name, "golden", ref[0])
         assert not check_frame(frame, sf.scene)
-        save_frame(tmp_path, sf.name, "oracle", frame)
-        r = reference_for(sf, ref, conventions.DEFAULT)
-        return judge(sf, "oracle", frame, r[0], conventions.DEFAULT)
+        save_frame(tmp_path, sf.name, spec, frame)
+        rf = reference_for(sf, ref, declared)
+        return judge(sf, spec, frame, rf[0], declared)
 
-    sc = load_scene(scene_name).scene
     benchmark.group = f"harness: {scene_name}"
-    benchmark.extra_info.update(renderer="harness", scene=scene_name, pixels=sc.width * sc.height,
+    benchmark.extra_info.update(renderer=f"harness {spec}", scene=scene_name, pixels=sc.width * sc.height,
                                 triangles=sum(len(m.indices) for m in sc.meshes))
     verdict = bench(benchmark, pair)[0]
-    assert verdict == "pass"
+    # the oracle is its own reference; a real renderer's verdict is the run's (a few expected fails)
+    assert verdict in (("pass",) if spec == "oracle" else ("pass", "fail"))
