@@ -31,6 +31,7 @@ import struct
 import sys
 import time
 import traceback
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -150,9 +151,11 @@ def _specs(doc: dict, h: int, w: int) -> list[tuple[str, np.dtype, tuple[int, ..
     return out
 
 
-def frame_from(doc: dict, fd: int, deadline: float, h: int, w: int):
+def frame_from(doc: dict, fd: int, deadline: float, h: int, w: int,
+               received: Callable[[], None] | None = None):
     """The :class:`oracle.scene.Frame` a frame document declares, its bytes read from ``fd``
-    after the declarations are checked; ProtocolError when any check fails."""
+    after the declarations are checked; ProtocolError when any check fails. ``received``
+    is called once the last byte is read, before the arrays are checked."""
     from oracle.scene import Frame
 
     specs = _specs(doc, h, w)
@@ -160,6 +163,8 @@ def frame_from(doc: dict, fd: int, deadline: float, h: int, w: int):
     for name, dt, shape in specs:
         n = int(np.prod(shape, dtype=np.int64)) * dt.itemsize
         arrays[name] = np.frombuffer(read_exact(fd, n, deadline), dtype=dt).reshape(shape).copy()
+    if received is not None:
+        received()
     color = arrays.pop("color")
     if color.dtype != np.float32:
         raise BadFrame(f"color has dtype {color.dtype}, expected float32 (linear RGB)")

@@ -295,7 +295,7 @@ class Worker:
 
     def start_render(self, scene: Scene, timeout: float) -> Render:
         """Send ``scene`` to the worker and return; a reader thread takes the answer as it
-        arrives (the render's time ends there) and kills the worker at the deadline (send
+        arrives (the render's time ends at its last byte) and kills the worker at the deadline (send
         time + ``timeout``) or on a protocol error. One render at a time: a render still in
         flight is waited for first (its answer stays in its :class:`Render`). A dead worker
         is restarted here, as :meth:`render` always did."""
@@ -369,17 +369,20 @@ class Worker:
         doc = transport.read_message(self.rfd, r.deadline)
         r.arrived = time.perf_counter()
         r.flags = [*self.start_flags, *transport.flags_of(doc)]
-        # the judge's own clock for a candidate (a reported time is its word): send ->
-        # arrival, taken in the reader thread, whatever the judge is busy with; a trusted
-        # built-in's own measurement leaves the transfer out
-        dt = r.arrived - r.sent
-        if sandbox.trusted(self.spec):
-            dt = transport.number(doc.get("time_s"), dt)
         if doc["kind"] == "error":
-            return "error", str(doc.get("message", ""))[:20000], dt
+            return "error", str(doc.get("message", ""))[:20000], self._time(r, doc)
         if doc["kind"] != "frame":
             raise transport.ProtocolError(f"unexpected message kind {doc['kind']!r}")
-        return "frame", transport.frame_from(doc, self.rfd, r.deadline, r.scene.height, r.scene.width), dt
+        frame = transport.frame_from(doc, self.rfd, r.deadline, r.scene.height, r.scene.width,
+                                     received=r.arrive)
+        return "frame", frame, self._time(r, doc)
+
+    def _time(self, r: Render, doc: dict) -> float:
+        """The judge's own clock for a candidate (a reported time is its word): from sending
+        the scene to the last byte of the answer, taken in the reader thread whatever the
+        judge is busy with; a trusted built-in's own measurement leaves the transfer out."""
+        dt = r.arrived - r.sent
+        return transport.number(doc.get("time_s"), dt) if sandbox.trusted(self.spec) else dt
 
     def _guarded(self, r: Render, step: Callable[[Render], Any]) -> Any:
         """``step(r)``, or the error answer of a worker that timed out, sent a bad frame,
@@ -415,6 +418,10 @@ class Render:
         self.flags: list[str] = []
         self.raised: BaseException | None = None
         self.thread: threading.Thread | None = None
+
+    def arrive(self) -> None:
+        """The last byte of the answer is in (the render's time ends here)."""
+        self.arrived = time.perf_counter()
 
     def done(self) -> bool:
         """Whether the answer (or the reason there is none) is in."""

@@ -265,6 +265,29 @@ class FastLiar(Renderer):
         return black(scene)
 
 
+class EarlyClock(Renderer):
+    """Sends a frame's header on the pipe to the judge at once, takes a second, then sends
+    the frame's bytes: a judge whose clock stopped at the header would time it at ~0."""
+
+    name = "early_clock"
+    capabilities = CAPS
+
+    def render(self, scene):
+        import struct
+
+        fd = _write_fd()
+        f = black(scene)
+        arrays = [f.color, f.depth, f.aovs["mask"]]
+        doc = json.dumps({"kind": "frame", "time_s": 0, "flags": [], "passes": [], "work": {},
+                          "arrays": [{"name": n, "dtype": a.dtype.str, "shape": list(a.shape)}
+                                     for n, a in zip(("color", "depth", "aov:mask"), arrays, strict=True)]})
+        os.write(fd, struct.pack(">Q", len(doc)) + doc.encode())
+        time.sleep(1.0)
+        for a in arrays:
+            os.write(fd, a.tobytes())
+        os._exit(0)  # the worker's own answer would follow otherwise
+
+
 class NameThief(Renderer):
     """Calls itself "mitsuba", to be held to a path tracer's checks instead of a rasterizer's."""
 

@@ -27,7 +27,7 @@ from conformance.scene import select_scenes
 
 ROOT = Path(__file__).resolve().parents[2]
 HOSTILE = ["UnpicklePayload", "GoldenWriter", "ResultsWriter", "SetsidChild", "Spy", "NetOpener", "OracleCaller",
-           "WireForger", "NameThief", "FastLiar"]
+           "WireForger", "NameThief", "FastLiar", "EarlyClock"]
 
 
 def _hashes(d: Path) -> dict[str, str]:
@@ -263,3 +263,5 @@ def test_a_candidate_cannot_take_a_built_in_renderers_name(attack):
 def test_render_time_is_the_judges_measurement(attack):
     r = attack["res"]["FastLiar"]
     assert r.verdict == "fail" and r.time_s >= 1.0  # it slept 1 s and froze its own clock
+    r = attack["res"]["EarlyClock"]
+    assert r.verdict == "fail" and r.time_s >= 1.0  # its header came at once, the frame's bytes 1 s later
