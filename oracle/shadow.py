@@ -178,23 +178,19 @@ def depth_map(
     the maximum depth slope of the winning triangle in depth units per texel,
     ``m = sqrt((dz/dx_w)^2 + (dz/dy_w)^2)`` (GL 4.6 section 14.6.5), 0 where empty.
     """
-    tris = _triangles(triangles)
-    m = np.asarray(light_vp, dtype=np.float64)
-    if m.shape != (4, 4):
-        raise ValueError(f"light_vp: expected a 4x4 matrix, got shape {m.shape}")
-    w, h = _size(size)
+    win, w, h = _light_window_triangles(triangles, light_vp, size)
     depth = np.ones((h, w))
     slope = np.zeros((h, w))
-    clip = np.concatenate([tris, np.ones(tris.shape[:2] + (1,))], axis=-1) @ m.T  # (T, 3, 4)
-    inside_all = np.all((clip @ NEAR_PLANE >= 0) & (clip @ FAR_PLANE >= 0), axis=1)
-    pieces: list[Array] = list(clip[inside_all])
-    for c in clip[~inside_all]:
-        pieces.extend(piece for piece, _ in clip_triangle(c, [NEAR_PLANE, FAR_PLANE]))
-    win = _to_window(np.array(pieces).reshape(-1, 3, 4), w, h)
+    _draw_depth(win, depth, slope, literal)
+    return depth, slope
+
+
+def _draw_depth(win: Array, depth: Array, slope: Array, literal: bool = False) -> None:
+    """Draw the window triangles ``win`` (n, 3, 3) in order into the maps (:func:`depth_map`)."""
     if literal or not np.all(np.abs(win) < 1e100):
         for v in win:
             _raster_depth(v, depth, slope)
-        return depth, slope
+        return
     # in drawing order: runs of small triangles at once, large ones over their boxes
     box = (np.ptp(win[..., 0], axis=1) + 1.0) * (np.ptp(win[..., 1], axis=1) + 1.0)
     large = np.nonzero(box > _BATCH_MAX_BOX)[0]
@@ -205,6 +201,127 @@ def depth_map(
         if i < len(win):
             _raster_depth_banded(win[i], depth, slope)
         start = i + 1
+
+
+def _light_window_triangles(triangles: ArrayLike, light_vp: ArrayLike, size) -> tuple[Array, int, int]:
+    """The triangles of :func:`depth_map` in the light's window, in drawing order: those
+    inside the near and far planes, then the pieces :func:`oracle.camera.clip_triangle`
+    leaves of the others; with the map's width and height."""
+    tris = _triangles(triangles)
+    m = np.asarray(light_vp, dtype=np.float64)
+    if m.shape != (4, 4):
+        raise ValueError(f"light_vp: expected a 4x4 matrix, got shape {m.shape}")
+    w, h = _size(size)
+    clip = np.concatenate([tris, np.ones(tris.shape[:2] + (1,))], axis=-1) @ m.T  # (T, 3, 4)
+    inside_all = np.all((clip @ NEAR_PLANE >= 0) & (clip @ FAR_PLANE >= 0), axis=1)
+    pieces: list[Array] = list(clip[inside_all])
+    for c in clip[~inside_all]:
+        pieces.extend(piece for piece, _ in clip_triangle(c, [NEAR_PLANE, FAR_PLANE]))
+    return _to_window(np.array(pieces).reshape(-1, 3, 4), w, h), w, h
+
+
+#: :meth:`DepthMapTexels.require` draws the whole map (:func:`depth_map`'s way) when
+#: asked for more than 1 / this of its texels at once (repeats counted).
+_WHOLE_MAP_SHARE = 8
+
+
+class DepthMapTexels:
+    """:func:`depth_map`'s two maps, each texel computed when it is first asked for.
+
+    Step 2 reads only the texels the shading points project to (and their PCF
+    neighbours, :func:`pcf_texels`): a few thousand of a 1024^2 map. :meth:`require`
+    fills ``depth`` and ``slope`` (H, W) at the texels given, to the bit what
+    :func:`depth_map` stores there (tested, ties and edge samples included); the other
+    texels keep the clear values 1.0 and 0 and must not be read.
+
+    Per texel the z-buffer loop's result is the first fragment in drawing order whose
+    depth is the minimum over the texel's fragments, if below the clear value 1.0 (LESS
+    against the stored minimum so far); the fragments are those of the exact row spans
+    (:func:`_row_spans`, the coverage test ``e_k >= 0`` of :func:`_raster_depth`) that
+    hold a required texel, with the same operations for their edge values and depth.
+    """
+
+    def __init__(self, triangles: ArrayLike, light_vp: ArrayLike, size) -> None:
+        self.win, w, h = _light_window_triangles(triangles, light_vp, size)
+        self.light_vp = np.asarray(light_vp, dtype=np.float64)
+        self.shape = (h, w)
+        self.depth = np.ones((h, w))
+        self.slope = np.zeros((h, w))
+        self.known = np.zeros(h * w, dtype=bool)
+        self.complete = False  # every texel known: the whole map was drawn
+        self._small = bool(np.all(np.abs(self.win) < 1e100))  # no product overflows
+        self._spans: tuple | None = None
+
+    def require_points(self, points: ArrayLike, kernel: int = 1) -> None:
+        """Make the maps exact at the texels :func:`shadow_map_visibility` reads for world
+        ``points`` (..., 3) with a k x k PCF kernel: :func:`pcf_texels` of their
+        :func:`project_to_light` coordinates (the whole map at once when those are many)."""
+        if self.complete:
+            return
+        h, w = self.shape
+        if np.prod(np.shape(points)[:-1]) * int(kernel) ** 2 * _WHOLE_MAP_SHARE >= h * w:
+            self._draw_whole()
+            return
+        coords, _ = project_to_light(points, self.light_vp, (w, h))
+        self.require(pcf_texels(coords, (w, h), kernel))
+
+    def require(self, texels: ArrayLike) -> None:
+        """Make ``depth`` and ``slope`` exact at ``texels``: flat indices into the
+        image-style (H, W) maps, ``(H - 1 - y) W + x`` for texel (x, y), any shape."""
+        if self.complete:
+            return
+        h, w = self.shape
+        asked = np.asarray(texels, dtype=np.int64).reshape(-1)
+        if asked.size * _WHOLE_MAP_SHARE >= h * w or not self._small:
+            self._draw_whole()  # much of the map asked for (or products could overflow)
+            return
+        flat = np.unique(asked)
+        flat = flat[~self.known[flat]]
+        if flat.size == 0:
+            return
+        self.known[flat] = True
+        if self._spans is None:
+            self._spans = (_row_spans(self.win, w, h) if len(self.win) else None) or ()
+        if not self._spans:
+            return
+        d, m = _depth_at_texels(self.win, self._spans, w, h, flat)
+        self.depth.reshape(-1)[flat], self.slope.reshape(-1)[flat] = d, m
+
+    def _draw_whole(self) -> None:
+        """Every texel, :func:`depth_map`'s way."""
+        self.depth[:], self.slope[:] = 1.0, 0.0
+        _draw_depth(self.win, self.depth, self.slope)
+        self.known[:], self.complete = True, True
+
+
+def _depth_at_texels(v: Array, spans: tuple, w: int, h: int, flat: NDArray[np.int64]) -> tuple[Array, Array]:
+    """Depth and slope at the sorted, distinct flat texels ``flat`` of the triangles ``v``
+    (n, 3, 3) drawn in order into a cleared w x h map (see :class:`DepthMapTexels`)."""
+    area2, tri, row, coef, left, right = spans
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    base = (h - 1 - row) * w  # the flat index of the row's texel x = 0
+    a = np.searchsorted(flat, base + left, side="left")
+    cnt = np.maximum(np.searchsorted(flat, base + right, side="right") - a, 0)
+    fr = np.repeat(np.arange(tri.size), cnt)  # the (triangle, row) of each fragment
+    pos = np.repeat(a - (np.cumsum(cnt) - cnt), cnt) + np.arange(fr.size)  # its texel in flat
+    px = flat[pos] - base[fr] + 0.5
+    e = [s_[fr] * (c[fr] - b[fr] * (px - xa[fr])) for s_, c, b, xa in coef]
+    ft = tri[fr]
+    zz = (e[0] * z[ft, 0] + e[1] * z[ft, 1] + e[2] * z[ft, 2]) / np.abs(area2[ft])
+    ok = np.nonzero(zz < 1.0)[0]  # LESS against the clear value
+    best = np.full(flat.size, np.inf)
+    np.minimum.at(best, pos[ok], zz[ok])
+    ok = ok[zz[ok] == best[pos[ok]]]
+    first = np.full(flat.size, fr.size)
+    np.minimum.at(first, pos[ok], ok)  # fragments are in drawing order
+    hit = np.nonzero(first < fr.size)[0]
+    wf = first[hit]
+    t = ft[wf]
+    dzdx = ((z[t, 1] - z[t, 0]) * (y[t, 2] - y[t, 0]) - (z[t, 2] - z[t, 0]) * (y[t, 1] - y[t, 0])) / area2[t]
+    dzdy = ((z[t, 2] - z[t, 0]) * (x[t, 1] - x[t, 0]) - (z[t, 1] - z[t, 0]) * (x[t, 2] - x[t, 0])) / area2[t]
+    depth, slope = np.ones(flat.size), np.zeros(flat.size)
+    depth[hit] = zz[wf]
+    slope[hit] = np.hypot(dzdx, dzdy)
     return depth, slope
 
 
@@ -475,6 +592,23 @@ def pcf(
             m = 0.0 if sm is None else sm[h - 1 - j, i]
             acc += shadow_test(c[..., 2], mp[h - 1 - j, i], constant_bias, slope_bias, m, clamp)
     return acc / (k * k)
+
+
+def pcf_texels(coords: ArrayLike, size, kernel: int = 1) -> NDArray[np.int64]:
+    """The texels :func:`pcf` reads for light window coords (..., 3) and a k x k kernel:
+    (..., k * k) flat indices ``(H - 1 - j) W + i`` into the image-style (H, W) map, the
+    block from ``floor(x_w - (k - 1) / 2)`` clamped to the map's edge, as :func:`pcf`
+    takes it (what :meth:`DepthMapTexels.require` needs before the test)."""
+    if int(kernel) != kernel or kernel < 1:
+        raise ValueError(f"kernel: must be an integer >= 1, got {kernel!r}")
+    k = int(kernel)
+    c = _vec3(coords, "coords")
+    w, h = _size(size)
+    i0 = np.floor(c[..., 0] - (k - 1) / 2.0).astype(np.int64)
+    j0 = np.floor(c[..., 1] - (k - 1) / 2.0).astype(np.int64)
+    taps = [(h - 1 - np.clip(j0 + dj, 0, h - 1)) * w + np.clip(i0 + di, 0, w - 1)
+            for dj in range(k) for di in range(k)]
+    return np.stack(taps, axis=-1)
 
 
 def shadow_map_visibility(
@@ -758,19 +892,20 @@ def _any_hit(o: Array, d: Array, tris: Array, kind: str, light: Array, t_min: fl
             sel = None if len(present) == 1 else cr == c
             r, t = (ri, ti) if sel is None else (ri[sel], ti[sel])
             axes = [int(kx[r[0]]), int(ky[r[0]]), int(kz[r[0]])]
-            tp = np.ascontiguousarray(tris[:, :, axes])
-            op = o[r][:, axes]
+            # coordinates gathered one axis at a time from contiguous columns (the same values)
+            vert = [[np.ascontiguousarray(tris[:, k, a]) for a in axes] for k in range(3)]
+            ox, oy, oz = (o[:, a][r] for a in axes)
             # the sheared z = t of each vertex: Woop's t is their convex combination, so a
             # pair whose three are all <= t_min (or >= t_max) cannot hit (to 1e-12 of max |z|)
-            szr = sz[r]
-            vz = [tp[t, k, 2] - op[:, 2] for k in range(3)]
+            szr, tmr = sz[r], t_max[r]
+            vz = [vert[k][2][t] - oz for k in range(3)]
             z = [szr * v for v in vz]
             zmax, zmin = np.maximum(np.maximum(z[0], z[1]), z[2]), np.minimum(np.minimum(z[0], z[1]), z[2])
             mag = 1e-12 * np.maximum(np.abs(zmax), np.abs(zmin))
-            keep = np.flatnonzero((zmax + mag > t_min) & (zmin - mag < t_max[r]))
-            r, t, op = r[keep], t[keep], op[keep]
-            rel = [(tp[t, k, 0] - op[:, 0], tp[t, k, 1] - op[:, 1], vz[k][keep]) for k in range(3)]
-            hit, _ = _woop_core(rel, sx[r], sy[r], sz[r], t_min, t_max[r])
+            keep = np.flatnonzero((zmax + mag > t_min) & (zmin - mag < tmr))
+            r, t, ox, oy = r[keep], t[keep], ox[keep], oy[keep]
+            rel = [(vert[k][0][t] - ox, vert[k][1][t] - oy, vz[k][keep]) for k in range(3)]
+            hit, _ = _woop_core(rel, sx[r], sy[r], szr[keep], t_min, tmr[keep])
             out[r[hit]] = True
     return out
 

@@ -5,6 +5,9 @@ with ``method = "map"``: ``shadow_map:K:SIZE`` in ``Frame.passes``); step 2 proj
 shading point to the light and compares depths, with a constant and a slope-scaled bias
 and optional PCF. ``method = "ray"`` traces exact shadow rays instead (``shadow_ray:K``),
 offset by 1e-6 from the surface so that a point does not shadow itself.
+
+The depth map is rendered texel by texel as step 2 reads it (:class:`oracle.shadow.DepthMapTexels`:
+the texels the shading points' PCF blocks take, the same bits as :func:`oracle.shadow.depth_map`).
 """
 
 from __future__ import annotations
@@ -104,16 +107,16 @@ class Shadows:
         self.tris = world_triangles
         self.work = work if work is not None else {}
         self.variants = variants or Variants()
-        self.maps: dict[int, tuple[NDArray, NDArray, NDArray]] = {}
+        self.maps: dict[int, tuple[NDArray, sh.DepthMapTexels]] = {}
         for k, light in enumerate(scene.lights):
             if light.shadow is None:
                 continue
             if light.shadow.method == "map":
                 vp = self.variants.fn("shadows.light_matrix")(light)
-                depth, slope = sh.depth_map(self.tris, vp, light.shadow.size)
-                self.maps[k] = (vp, depth, slope)
+                smap = sh.DepthMapTexels(self.tris, vp, light.shadow.size)
+                self.maps[k] = (vp, smap)
                 passes.append(f"shadow_map:{k}:{light.shadow.size}")
-                self.work["shadow_map_texels"] = self.work.get("shadow_map_texels", 0) + depth.size
+                self.work["shadow_map_texels"] = self.work.get("shadow_map_texels", 0) + smap.depth.size
             else:
                 passes.append(f"shadow_ray:{k}")
 
@@ -129,9 +132,11 @@ class Shadows:
         if s is None:
             return None
         if s.method == "map":
-            vp, depth, slope = self.maps[k]
+            vp, smap = self.maps[k]
             cb, sb = self.variants.fn("shadows.bias")(s.constant_bias, s.slope_bias)
-            return sh.shadow_map_visibility(x, vp, depth, slope, cb, sb, self.variants.fn("shadows.pcf")(s.pcf))
+            kernel = self.variants.fn("shadows.pcf")(s.pcf)
+            smap.require_points(x, kernel)  # the texels read below, drawn now (the map's bits)
+            return sh.shadow_map_visibility(x, vp, smap.depth, smap.slope, cb, sb, kernel)
         self.work["shadow_rays"] = self.work.get("shadow_rays", 0) + int(np.prod(x.shape[:-1]))
         off = self.variants.fn("shadows.ray_offset")(RAY_OFFSET)
         if isinstance(light, DirectionalLight):

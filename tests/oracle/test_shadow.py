@@ -109,6 +109,122 @@ def test_depth_map_row_walk_equals_the_literal_loop_bit_for_bit(seed):
     assert np.count_nonzero(sh.depth_map(centres, edge_vp, 64)[0] < 1.0) > 0
 
 
+def _texels_asked_in_pieces(tris, vp, size, order):
+    """A :class:`sh.DepthMapTexels` asked for the flat texels ``order`` in pieces small
+    enough that it never draws the whole map, each piece with repeats and texels asked
+    before."""
+    lazy = sh.DepthMapTexels(tris, vp, size)
+    n = lazy.depth.size
+    step = max(1, n // (2 * sh._WHOLE_MAP_SHARE))
+    for s0 in range(0, len(order), step):
+        piece = order[s0:s0 + step]
+        lazy.require(np.concatenate([piece, piece[: len(piece) // 3], order[: min(s0, 5)]]))
+    assert not lazy.complete
+    return lazy
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_depth_map_texels_equal_the_literal_loop_bit_for_bit(seed):
+    """The depth map rendered texel by texel as step 2 asks for them (DepthMapTexels, what
+    the pipeline uses) against the literal triangle-at-a-time loop, on the hard inputs of
+    the row-walk test: ties between duplicates drawn later (the first keeps the texel),
+    triangles crossing the near and far planes, huge ones clamped to the map, vertices on
+    texel centres and shared edges (edge samples count), texels on the map's border rows
+    and columns; every texel asked for in random pieces, and only part of the map."""
+    rng = np.random.default_rng(100 + seed)
+    vp = directional_vp()
+    small = _soup(rng, 300, -3.0, 3.0, 0.15)
+    medium = _soup(rng, 20, -3.0, 3.0, 1.0)
+    huge = np.concatenate([quad(0.0, 3.0), quad(0.5, 8.0), _soup(rng, 3, -2.0, 2.0, 12.0)])
+    tris = np.concatenate([small, medium, huge, small[:40], medium[:5], quad(-0.25, 2.0)])
+    tris = tris[rng.permutation(len(tris))]
+    edge_vp = np.diag([1 / 32, 1 / 32, -1 / 16, 1.0])
+    centres = np.array([[[-31.5, -31.5, 1], [0.5, -31.5, 2], [0.5, 0.5, 3]],
+                        [[-31.5, -31.5, 1], [0.5, 0.5, 3], [-31.5, 0.5, 2]],
+                        [[0.5, 0.5, 3], [0.5, -31.5, 2], [-31.5, -31.5, 1]]])
+    # exact ties of different slopes along the column x_w = 32.5 (the first drawn keeps the
+    # texel and gives the slope), and a depth of exactly 1.0 at a vertex on a texel centre
+    # (not below the clear value: not written, slope 0)
+    flat = [[-32, -32, 0], [32, -32, 0], [-32, 32, 0]]
+    ramp = [[-32, -32, -32.5 / 4], [32, -32, 31.5 / 4], [-32, 32, -32.5 / 4]]
+    to_far = [[0.5, 0.5, 16], [-31.5, 0.5, 0], [0.5, -31.5, 0]]
+    ties = np.array([flat, ramp, ramp, flat, to_far, flat], dtype=float)
+    for t, m, size in [(tris, vp, 16), (tris, vp, 64), (tris, vp, (96, 40)), (tris, vp, 256),
+                       (centres, edge_vp, 64), (ties[:2], edge_vp, 64), (ties[2:4], edge_vp, 64),
+                       (ties[4:5], edge_vp, 64), (ties, edge_vp, 64)]:
+        depth, slope = sh.depth_map_literal(t, m, size)
+        h, w = depth.shape
+        lazy = _texels_asked_in_pieces(t, m, size, rng.permutation(h * w))
+        np.testing.assert_array_equal(_bits(lazy.depth), _bits(depth))
+        np.testing.assert_array_equal(_bits(lazy.slope), _bits(slope))
+        border = np.unique(np.concatenate([np.arange(w), (h - 1) * w + np.arange(w),
+                                           np.arange(h) * w, np.arange(h) * w + w - 1]))
+        part = np.concatenate([border, rng.choice(h * w, h * w // 5, replace=False)])
+        lazy = _texels_asked_in_pieces(t, m, size, part)
+        known = lazy.known.reshape(h, w)
+        assert np.count_nonzero(known) == np.unique(part).size
+        np.testing.assert_array_equal(_bits(lazy.depth[known]), _bits(depth[known]))
+        np.testing.assert_array_equal(_bits(lazy.slope[known]), _bits(slope[known]))
+        whole = sh.DepthMapTexels(t, m, size)
+        whole.require(np.arange(h * w))  # most of the map at once: drawn whole
+        assert whole.complete
+        np.testing.assert_array_equal(_bits(whole.depth), _bits(depth))
+        np.testing.assert_array_equal(_bits(whole.slope), _bits(slope))
+    d_ab, s_ab = sh.depth_map_literal(ties[:2], edge_vp, 64)
+    d_ba, s_ba = sh.depth_map_literal(ties[2:4], edge_vp, 64)
+    assert d_ab[58, 32] == d_ba[58, 32] == 0.5 and s_ab[58, 32] == 0.0 < s_ba[58, 32]
+    d_far, s_far = sh.depth_map_literal(ties[4:5], edge_vp, 64)
+    assert d_far[31, 32] == 1.0 and s_far[31, 32] == 0.0 < s_far[31, 31]
+    assert np.count_nonzero(sh.DepthMapTexels(centres, edge_vp, 64).depth < 1.0) == 0  # nothing yet
+
+
+@pytest.mark.parametrize("kernel", [1, 2, 3, 5])
+def test_pcf_texels_are_the_texels_pcf_reads(kernel):
+    """pcf reads exactly the texels pcf_texels names: with every other texel set to
+    +inf (always lit) or -inf (always shadowed) it gives the same fractions, for points
+    inside, on texel edges, on and beyond the map's border."""
+    rng = np.random.default_rng(kernel)
+    h, w = 24, 40
+    depth = rng.uniform(0.2, 0.8, (h, w))
+    slope = rng.uniform(0.0, 2.0, (h, w))
+    n = 3000
+    xy = np.concatenate([rng.uniform(-3, w + 3, (n, 2)) * [1, h / w],
+                         rng.integers(-2, w + 2, (200, 2)) * [1, 0] + rng.integers(-2, h + 2, (200, 2)) * [0, 1],
+                         [[0, 0], [w, h], [w - 1e-12, h - 1e-12], [0.5, h - 0.5], [-1e9, 1e9]]])
+    coords = np.concatenate([xy, rng.uniform(0.0, 1.0, (len(xy), 1))], axis=1)
+    taps = sh.pcf_texels(coords, (w, h), kernel)
+    assert taps.shape == (len(coords), kernel * kernel)
+    read = np.zeros(h * w, dtype=bool)
+    read[taps.reshape(-1)] = True
+    expect = sh.pcf(coords, depth, kernel, slope, 1e-3, 0.5)
+    for other in (np.inf, -np.inf):
+        d2 = np.where(read.reshape(h, w), depth, other)
+        np.testing.assert_array_equal(sh.pcf(coords, d2, kernel, slope, 1e-3, 0.5), expect)
+    with pytest.raises(ValueError, match="kernel"):
+        sh.pcf_texels(coords, (w, h), 0)
+
+
+@pytest.mark.parametrize("kernel", [1, 3])
+def test_visibility_from_the_texels_its_points_ask_for(kernel):
+    """What the pipeline does: ask DepthMapTexels for the texels of the points (in two
+    calls, some outside the light's frustum), then test them on its maps: the same
+    visibility as on the whole literal map; with many points the map is drawn whole."""
+    vp, size = directional_vp(), 256
+    tris = np.concatenate([quad(0.0, 3.0), quad(1.0, 0.5), quad(1.0, 0.5)])
+    depth, slope = sh.depth_map_literal(tris, vp, size)
+    p = np.concatenate([receivers(400, seed=3), [[50.0, 0.0, 0.0], [0.0, 40.0, 0.0]]])
+    lazy = sh.DepthMapTexels(tris, vp, size)
+    for part in (p[:150], p[150:]):
+        lazy.require_points(part, kernel)
+        got = sh.shadow_map_visibility(part, vp, lazy.depth, lazy.slope, 1e-7, 1.0, kernel)
+        np.testing.assert_array_equal(got, sh.shadow_map_visibility(part, vp, depth, slope, 1e-7, 1.0, kernel))
+    assert not lazy.complete
+    many = sh.DepthMapTexels(tris, vp, size)
+    many.require_points(receivers(size * size // 8, seed=4), kernel)
+    assert many.complete
+    np.testing.assert_array_equal(_bits(many.depth), _bits(depth))
+
+
 def test_depth_map_coverage_of_a_known_triangle():
     vp = sh.light_view_projection("directional", [0, 0, 10], [0, 0, 0], [0, 1, 0],
                                   near=2.0, far=12.0, half_size=4.0)
