@@ -157,17 +157,22 @@ def wrap_index(i: ArrayLike, size: int, mode: str = "repeat") -> IArray:
     return _wrap_int(ii.astype(np.int64), size, mode)
 
 
-def _mod(ii: IArray, n: int) -> IArray:
-    """``ii mod n`` (>= 0); for a power of two n the same integers by a bit mask."""
-    return ii & (n - 1) if n & (n - 1) == 0 else np.mod(ii, n)
+def _mod(ii: IArray, n: int | IArray, pow2: bool | None = None) -> IArray:
+    """``ii mod n`` (>= 0); for a power of two n the same integers by a bit mask. ``n``
+    may be one size per index (int64), as for queries on different mip levels; ``pow2``
+    says whether every n is a power of two (None: find out)."""
+    if pow2 is None:
+        pow2 = not np.any(n & (n - 1))
+    return ii & (n - 1) if pow2 else np.mod(ii, n)
 
 
-def _wrap_int(ii: IArray, size: int, mode: str) -> IArray:
-    """:func:`wrap_index` on int64 indices with a validated mode."""
+def _wrap_int(ii: IArray, size: int | IArray, mode: str, pow2: bool | None = None) -> IArray:
+    """:func:`wrap_index` on int64 indices with a validated mode (``size`` one or per
+    index; ``pow2`` as for :func:`_mod`)."""
     if mode == "repeat":
-        return _mod(ii, size)
+        return _mod(ii, size, pow2)
     if mode == "mirrored_repeat":
-        return (size - 1) - _mirror(_mod(ii, 2 * size) - size)
+        return (size - 1) - _mirror(_mod(ii, 2 * size, pow2) - size)
     if mode == "clamp_to_edge":
         return np.clip(ii, 0, size - 1)
     if mode == "clamp_to_border":
@@ -175,7 +180,7 @@ def _wrap_int(ii: IArray, size: int, mode: str) -> IArray:
     return np.clip(_mirror(ii), 0, size - 1)
 
 
-def _wrap_float(fi: Array, size: int, mode: str) -> IArray:
+def _wrap_float(fi: Array, size: int | IArray, mode: str, pow2: bool | None = None) -> IArray:
     """wrap_index of integer-valued floats; huge values are first reduced by a whole
     number of periods (repeat modes) or clamped (clamp modes), which leaves the wrapped
     index unchanged and keeps the int64 conversion exact."""
@@ -185,7 +190,7 @@ def _wrap_float(fi: Array, size: int, mode: str) -> IArray:
             fi = np.where(big, np.mod(fi, 2.0 * size), fi)
     else:
         fi = np.clip(fi, -(size + 1.0), size + 1.0)
-    return _wrap_int(fi.astype(np.int64), size, mode)
+    return _wrap_int(fi.astype(np.int64), size, mode, pow2)
 
 
 def _lookup(tex3: Array, i: IArray, j: IArray, border: Array) -> Array:
@@ -430,7 +435,35 @@ def mip_storage_overhead(width: int, height: int) -> float:
 
 def _downsample_axis(img: Array, axis: int, new_n: int) -> Array:
     """Area-weighted box: child ``k`` averages the parent interval
-    ``[k n / new_n, (k + 1) n / new_n)`` (the 2-tap box for even n, 3 taps for odd)."""
+    ``[k n / new_n, (k + 1) n / new_n)`` (the 2-tap box for even n, 3 taps for odd).
+    Halving an even axis takes :func:`_halve_axis`; the same values as
+    :func:`_downsample_axis_literal` (bit for bit)."""
+    n = img.shape[axis]
+    if new_n == n:
+        return img
+    if n == 2 * new_n:
+        return _halve_axis(img, axis)
+    return _downsample_axis_literal(img, axis, new_n)
+
+
+def _halve_axis(img: Array, axis: int) -> Array:
+    """The 2-tap box of an even axis, ``x_{2k} / 2 + x_{2k+1} / 2 + 0``: bit for bit
+    :func:`_downsample_axis_literal`'s ``((0 + x_{2k} / 2) + x_{2k+1} / 2) + 0 x_{2k+2}``
+    (its weights are 1/2, 1/2 and 0 here). Both leading ``0 +`` and the last ``+ 0`` only
+    turn a -0 into +0, and the literal sum before its last term is never -0, so a
+    ``+ (-0)`` there changes nothing."""
+    even = [slice(None)] * img.ndim
+    odd = list(even)
+    even[axis], odd[axis] = slice(0, None, 2), slice(1, None, 2)
+    out = np.multiply(img[tuple(even)], 0.5)
+    out += img[tuple(odd)] * 0.5
+    out += 0.0
+    return out
+
+
+def _downsample_axis_literal(img: Array, axis: int, new_n: int) -> Array:
+    """:func:`_downsample_axis` for any ``new_n <= n``: every child's 3 taps with their
+    overlap weights (the literal form :func:`_halve_axis` is tested against)."""
     n = img.shape[axis]
     if new_n == n:
         return img
@@ -812,6 +845,49 @@ def anisotropy(
     return Anisotropy(n, ratio, lod, px > py, pmax, pmin)
 
 
+class _Footprint(NamedTuple):
+    """:func:`sample_anisotropic`'s validated inputs and per-query probe line."""
+
+    levels: list[Array]
+    squeeze: bool
+    shape: tuple[int, ...]
+    s: Array  #: (m,) texture coordinates of the queries
+    t: Array
+    lam: Array  #: (m,) ``lambda'`` after bias and clamp
+    ds: Array  #: (m,) the major axis in texture units (``du / w_0``, ``dv / h_0``)
+    dt: Array
+    n: IArray  #: (m,) probes per query
+    ws: str
+    wt: str
+    border: Array
+
+
+def _footprint(pyramid: Sequence[ArrayLike] | ArrayLike, s: ArrayLike, t: ArrayLike, dudx: ArrayLike,
+               dvdx: ArrayLike, dudy: ArrayLike, dvdy: ArrayLike, max_anisotropy: float, bias: float,
+               lod_min: float, lod_max: float, spec: str, mip_filter: str,
+               wrap: str | Sequence[str], border: ArrayLike) -> _Footprint:
+    """The arguments of :func:`sample_anisotropic` checked, and each query's probe count,
+    ``lambda'`` and major axis (:func:`anisotropy`), flattened."""
+    levels, squeeze = _pyramid(pyramid)
+    if mip_filter not in ("nearest", "linear"):
+        raise ValueError(f"mip_filter: expected 'nearest' or 'linear', got {mip_filter!r}")
+    lo, hi = _lod_range(lod_min, lod_max)
+    ws, wt = _wrap_pair(wrap)
+    b = _border(border, levels[0].shape[2])
+    sv, tv = _coords(s, t)
+    a, bb, c, d = _derivs(dudx, dvdx, dudy, dvdy)
+    sv, tv, a, bb, c, d = (np.array(x) for x in np.broadcast_arrays(sv, tv, a, bb, c, d))
+    an = anisotropy(a, bb, c, d, max_anisotropy, spec)
+    lam = np.clip(an.lod + float(bias), lo, hi).ravel()
+    h0, w0 = levels[0].shape[:2]
+    ds = np.where(an.major_x, a, c).ravel() / w0
+    dt = np.where(an.major_x, bb, d).ravel() / h0
+    ds = np.where(np.isfinite(ds), ds, 0.0)  # infinite footprints land on the last level
+    dt = np.where(np.isfinite(dt), dt, 0.0)
+    return _Footprint(levels, squeeze, sv.shape, sv.ravel(), tv.ravel(), lam, ds, dt, an.n.ravel(),
+                      ws, wt, b)
+
+
 def sample_anisotropic(
     pyramid: Sequence[ArrayLike] | ArrayLike,
     s: ArrayLike,
@@ -840,37 +916,171 @@ def sample_anisotropic(
     ``(s, t) + (-1/2 + i/(N+1)) (du/dx / w_0, dv/dx / h_0)``. One probe at (s, t) for
     isotropic footprints, so the result is then :func:`sample_trilinear` at
     ``log2 P_max``. ``mip_filter`` ``"nearest"`` gives the LINEAR_MIPMAP_NEAREST variant.
+
+    The same values as :func:`sample_anisotropic_literal` (bit for bit): only the probes
+    that exist are formed, and every probe's bilinear lookups on its levels
+    (GL 4.6 section 8.14.3) are one pass over all levels at once (:func:`_mipmap_probes`)
+    instead of one pass per level, on chunks of about ``_PROBE_CHUNK`` probes.
     """
-    levels, squeeze = _pyramid(pyramid)
-    if mip_filter not in ("nearest", "linear"):
-        raise ValueError(f"mip_filter: expected 'nearest' or 'linear', got {mip_filter!r}")
-    lo, hi = _lod_range(lod_min, lod_max)
-    ws, wt = _wrap_pair(wrap)
-    b = _border(border, levels[0].shape[2])
-    sv, tv = _coords(s, t)
-    a, bb, c, d = _derivs(dudx, dvdx, dudy, dvdy)
-    sv, tv, a, bb, c, d = (np.array(x) for x in np.broadcast_arrays(sv, tv, a, bb, c, d))
-    shape = sv.shape
-    an = anisotropy(a, bb, c, d, max_anisotropy, spec)
-    lam = np.clip(an.lod + float(bias), lo, hi).ravel()
-    h0, w0 = levels[0].shape[:2]
-    ds = np.where(an.major_x, a, c).ravel() / w0
-    dt = np.where(an.major_x, bb, d).ravel() / h0
-    ds = np.where(np.isfinite(ds), ds, 0.0)  # infinite footprints land on the last level
-    dt = np.where(np.isfinite(dt), dt, 0.0)
-    n = an.n.ravel()
+    fp = _footprint(pyramid, s, t, dudx, dvdx, dudy, dvdy, max_anisotropy, bias, lod_min, lod_max,
+                    spec, mip_filter, wrap, border)
+    flat = _flat_pyramid(fp.levels, fp.border)
+    n, nc = fp.n, fp.levels[0].shape[2]
+    k = int(n.max()) if n.size else 1
+    out = np.empty((nc, n.size))
+    ends = np.cumsum(n)
+    start = 0
+    while start < n.size:  # queries in chunks of about _PROBE_CHUNK probes
+        before = ends[start] - n[start]
+        stop = start + max(1, int(np.searchsorted(ends[start:] - before, _PROBE_CHUNK, side="right")))
+        sl = slice(start, stop)
+        out[:, sl] = _anisotropic_queries(flat, fp.s[sl], fp.t[sl], fp.lam[sl], fp.ds[sl], fp.dt[sl], n[sl],
+                                          k, mip_filter, fp.ws, fp.wt)
+        start = stop
+    return _out(np.ascontiguousarray(out.T).reshape(fp.shape + (nc,)), fp.squeeze)
+
+
+#: Probes per pass of :func:`sample_anisotropic`: its temporaries stay in cache and are reused.
+_PROBE_CHUNK = 1 << 13
+
+
+def _anisotropic_queries(flat: _FlatPyramid, s: Array, t: Array, lam: Array, ds: Array, dt: Array,
+                         n: IArray, k: int, mip_filter: str, ws: str, wt: str) -> Array:
+    """The EXT sum of :func:`sample_anisotropic` for some queries, as (C, m): the probes
+    ``i = 1..N`` of each query in order, sampled by :func:`_mipmap_probes`, put in the
+    literal form's ``k`` slots (the same ``k = max N`` of the whole batch: numpy's sum
+    over them, sequential or pairwise by layout, is then the same) and divided by N."""
+    q = np.repeat(np.arange(n.size), n)  # the query of each probe
+    first = np.cumsum(n) - n
+    i = np.arange(q.size) - first[q] + 1
+    off = -0.5 + i / (n[q] + 1.0)
+    ps = s[q] + off * ds[q]
+    pt = t[q] + off * dt[q]
+    acc = np.zeros((n.size, k, flat.table.shape[0]))  # the literal form's slots, summed as it does
+    acc[q, i - 1] = _mipmap_probes(flat, _clip_coord(ps), _clip_coord(pt), lam[q], mip_filter, ws, wt).T
+    return (acc.sum(axis=1) / n[:, None]).T
+
+
+def sample_anisotropic_literal(
+    pyramid: Sequence[ArrayLike] | ArrayLike,
+    s: ArrayLike,
+    t: ArrayLike,
+    dudx: ArrayLike,
+    dvdx: ArrayLike,
+    dudy: ArrayLike,
+    dvdy: ArrayLike,
+    max_anisotropy: float = 16.0,
+    bias: float = 0.0,
+    lod_min: float = -np.inf,
+    lod_max: float = np.inf,
+    spec: str = "ext",
+    mip_filter: str = "linear",
+    wrap: str | Sequence[str] = "repeat",
+    border: ArrayLike = 0.0,
+) -> Array:
+    """:func:`sample_anisotropic` written as the EXT sum: every query's ``k = max N``
+    probe slots ``i = 1..k`` (slots past its ``N`` stay 0), the valid probes sampled with
+    :func:`sample_mipmap`'s level by level lookup, and ``1/N`` times the sum over the
+    slots (kept as the literal form the fast one is tested against)."""
+    fp = _footprint(pyramid, s, t, dudx, dvdx, dudy, dvdy, max_anisotropy, bias, lod_min, lod_max,
+                    spec, mip_filter, wrap, border)
+    n, nc = fp.n, fp.levels[0].shape[2]
     k = int(n.max()) if n.size else 1
     i = np.arange(1, k + 1)[None, :]
     valid = i <= n[:, None]
     off = -0.5 + i / (n[:, None] + 1.0)
-    ps = sv.ravel()[:, None] + off * ds[:, None]
-    pt = tv.ravel()[:, None] + off * dt[:, None]
-    lamk = np.broadcast_to(lam[:, None], valid.shape)
-    acc = np.zeros(valid.shape + (levels[0].shape[2],))
-    acc[valid] = _sample_mipmap(levels, _clip_coord(ps[valid]), _clip_coord(pt[valid]),
-                                lamk[valid], "linear", mip_filter, "linear", ws, wt, b)
+    ps = fp.s[:, None] + off * fp.ds[:, None]
+    pt = fp.t[:, None] + off * fp.dt[:, None]
+    lamk = np.broadcast_to(fp.lam[:, None], valid.shape)
+    acc = np.zeros(valid.shape + (nc,))
+    acc[valid] = _sample_mipmap(fp.levels, _clip_coord(ps[valid]), _clip_coord(pt[valid]),
+                                lamk[valid], "linear", mip_filter, "linear", fp.ws, fp.wt, fp.border)
     out = acc.sum(axis=1) / n[:, None]
-    return _out(out.reshape(shape + (levels[0].shape[2],)), squeeze)
+    return _out(out.reshape(fp.shape + (nc,)), fp.squeeze)
+
+
+class _FlatPyramid(NamedTuple):
+    """Every level's texels in one table, channel by channel: ``table[c]`` holds each
+    level row by row as stored (row 0 at the top) from ``start[l]``, then the border
+    color as the last entry."""
+
+    table: Array  #: (C, sum w_l h_l + 1)
+    width: IArray
+    height: IArray
+    start: IArray
+    pow2: bool  #: every width and height a power of two
+
+
+def _flat_pyramid(levels: list[Array], border: Array) -> _FlatPyramid:
+    nc = levels[0].shape[2]
+    sizes = [lv.shape[0] * lv.shape[1] for lv in levels]
+    start = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    table = np.empty((nc, start[-1] + 1))
+    for lv, a, b in zip(levels, start[:-1], start[1:], strict=True):
+        table[:, a:b] = lv.reshape(-1, nc).T
+    table[:, -1] = border
+    width = np.array([lv.shape[1] for lv in levels], np.int64)
+    height = np.array([lv.shape[0] for lv in levels], np.int64)
+    pow2 = not (np.any(width & (width - 1)) or np.any(height & (height - 1)))
+    return _FlatPyramid(table, width, height, start[:-1], pow2)
+
+
+def _bilinear_levels(fp: _FlatPyramid, lvl: IArray, s: Array, t: Array, ws: str, wt: str,
+                     buffers: tuple[Array, Array, Array]) -> Array:
+    """:func:`_bilinear` of query ``k`` on level ``lvl[k]``, all queries at once: the same
+    operations on the same values, with each query's level size (``w``, ``h``) and texels
+    from the flat table. Returns (C, m) in the last of ``buffers`` (three (C, m) arrays,
+    the others scratch): ``lerp(x, v0, v1) = v0 + x (v1 - v0)`` is done in place (IEEE
+    sums and products commute), which spares fresh temporaries."""
+    w, h = fp.width[lvl], fp.height[lvl]
+    u = _clip_coord(s * w) - 0.5
+    v = _clip_coord(t * h) - 0.5
+    fi, fj = np.floor(u), np.floor(v)
+    alpha = u - fi
+    beta = v - fj
+    i0, i1 = _wrap_float(fi, w, ws, fp.pow2), _wrap_float(fi + 1.0, w, ws, fp.pow2)
+    j0, j1 = _wrap_float(fj, h, wt, fp.pow2), _wrap_float(fj + 1.0, h, wt, fp.pow2)
+    start = fp.start[lvl]
+    row0, row1 = start + (h - 1 - j0) * w, start + (h - 1 - j1) * w
+
+    def texels(row: IArray, i: IArray, j: IArray, into: Array) -> Array:
+        idx = row + i
+        if "clamp_to_border" in (ws, wt):  # indices -1 and size select the border (_lookup)
+            idx = np.where((i >= 0) & (i < w) & (j >= 0) & (j < h), idx, fp.table.shape[1] - 1)
+        return np.take(fp.table, idx, axis=1, out=into)
+
+    def lerp_into(x: Array, v0: Array, v1: Array) -> Array:  # v1 <- v0 + x (v1 - v0)
+        np.subtract(v1, v0, out=v1)
+        np.multiply(v1, x, out=v1)
+        return np.add(v1, v0, out=v1)
+
+    a, b, c = buffers
+    u0 = lerp_into(alpha, texels(row0, i0, j0, a), texels(row0, i1, j0, b))  # u00, u10 -> u0 in b
+    u1 = lerp_into(alpha, texels(row1, i0, j1, a), texels(row1, i1, j1, c))  # u01, u11 -> u1 in c
+    return lerp_into(beta, u0, u1)
+
+
+def _mipmap_probes(fp: _FlatPyramid, s: Array, t: Array, lam: Array, mip_filter: str,
+                   ws: str, wt: str) -> Array:
+    """``_sample_mipmap(levels, s, t, lam, "linear", mip_filter, "linear", ...)`` (GL 4.6
+    sections 8.14 and 8.14.3, LINEAR within levels) in one pass over all levels, as
+    (C, m): ``lambda <= 0`` is bilinear on level 0; else ``mip_filter`` ``"nearest"`` is
+    bilinear on level :func:`select_level_nearest`, ``"linear"`` is
+    ``(1 - frac) tau_1 + frac tau_2`` on the levels of :func:`select_levels_linear`."""
+    q = len(fp.width) - 1
+    bufs = [np.empty((fp.table.shape[0], s.size)) for _ in range(4)]
+    if mip_filter == "nearest":  # level 0 for lambda <= 1/2, magnification included
+        return _bilinear_levels(fp, select_level_nearest(lam, q), s, t, ws, wt, (bufs[0], bufs[1], bufs[2]))
+    d1, d2, f = select_levels_linear(lam, q)  # d1 = 0 for lambda <= 0
+    t1 = _bilinear_levels(fp, d1, s, t, ws, wt, (bufs[0], bufs[1], bufs[2]))
+    t2 = _bilinear_levels(fp, d2, s, t, ws, wt, (bufs[0], bufs[1], bufs[3]))
+    mag = np.flatnonzero(lam <= 0.0)
+    tau_mag = t1[:, mag]
+    np.multiply(t1, 1.0 - f, out=t1)
+    np.multiply(t2, f, out=t2)
+    np.add(t1, t2, out=t1)
+    t1[:, mag] = tau_mag
+    return t1
 
 
 # ------------------------------------------------------------------------- ripmaps

@@ -221,6 +221,26 @@ def test_pyramid_box_filter_even_and_odd():
     assert T.mip_pyramid(three)[1][0, 0] == pytest.approx(4.0)
 
 
+def test_halving_an_axis_equals_the_literal_box():
+    # the 2-tap box of an even axis (_halve_axis) and the 3-tap area-weighted form agree bit
+    # for bit, on values whose sums round, underflow to -0, cancel, or sit near overflow
+    rng = np.random.default_rng(3)
+    vals = np.array([0.0, -0.0, 5e-324, -5e-324, 1e-310, -1e-310, 1.0, -1.0, 0.1, 1e308, -1e308, 3.0])
+    for shape in ((8, 6, 3), (2, 4, 1), (16, 2, 2), (4, 4, 3)):
+        img = np.where(rng.random(shape) < 0.6, rng.choice(vals, shape),
+                       rng.normal(size=shape) * 10.0 ** rng.integers(-300, 300, shape))
+        for axis in (0, 1):
+            n = img.shape[axis]
+            got = T._downsample_axis(img, axis, n // 2)
+            want = T._downsample_axis_literal(img, axis, n // 2)
+            assert got.flags.c_contiguous and got.tobytes() == want.tobytes()
+    img = rng.random((64, 32, 3))
+    literal = [img]
+    for lw, lh in T.mip_level_sizes(32, 64)[1:]:
+        literal.append(T._downsample_axis_literal(T._downsample_axis_literal(literal[-1], 1, lw), 0, lh))
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(T.mip_pyramid(img), literal, strict=True))
+
+
 @settings(max_examples=40)
 @given(st.integers(1, 23), st.integers(1, 23), st.integers(0, 2**31 - 1))
 def test_every_pyramid_level_keeps_the_mean(w, h, seed):
@@ -473,6 +493,76 @@ def test_degenerate_anisotropic_footprints(pyr64):
     for d in (1e300, np.inf):
         np.testing.assert_allclose(T.sample_anisotropic(pyr64, s, t, d, 0, 0, d), mean, rtol=1e-12)
         np.testing.assert_allclose(T.sample_anisotropic(pyr64, s, t, d, 0, 0, 1.0), mean, rtol=1e-12)
+
+
+def _hard_anisotropic_queries(n: int, seed: int) -> tuple[np.ndarray, ...]:
+    """s, t and derivatives (texels of level 0) that reach every branch: grazing footprints
+    (P_max / P_min up to 1e6, clamped at maxAniso), isotropic ones, points, lines, huge and
+    infinite ones, +-0, lambda below 0 and past the last level, coordinates far outside [0, 1]."""
+    rng = np.random.default_rng(seed)
+    s, t = rng.uniform(-3.0, 4.0, n), rng.uniform(-3.0, 4.0, n)
+    s[:4], t[:4] = [0.0, 1.0, -0.0, 1e12], [1.0, 0.0, 0.5, -1e12]
+    theta = rng.uniform(0.0, 2.0 * np.pi, n)
+    major = rng.choice([0.0, 1e-3, 0.3, 1.0, 4.0, 40.0, 300.0, 1e300, np.inf], n)
+    ratio = rng.choice([1.0, 1.0001, 2.5, 5.0, 9.5, 12.0, 15.9, 16.0, 17.0, 1e3, 1e6, np.inf], n)
+    with np.errstate(invalid="ignore"):
+        minor = np.where(np.isinf(ratio), 0.0, major / ratio)
+        minor = np.where(np.isnan(minor), 0.0, minor)  # inf / inf
+        dudx, dvdx = major * np.cos(theta), major * np.sin(theta)
+        dudy, dvdy = -minor * np.sin(theta), minor * np.cos(theta)
+    d = [np.where(np.isnan(x), 0.0, x) for x in (dudx, dvdx, dudy, dvdy)]
+    swap = rng.random(n) < 0.5  # the major axis along y half the time
+    d = [np.where(swap, d[2], d[0]), np.where(swap, d[3], d[1]), np.where(swap, d[0], d[2]),
+         np.where(swap, d[1], d[3])]
+    return (s, t, *d)
+
+
+@pytest.mark.parametrize("wrap", [*T.WRAP_MODES, ("repeat", "clamp_to_border"),
+                                  ("mirror_clamp_to_edge", "mirrored_repeat")])
+def test_anisotropic_fast_equals_literal(pyr64, wrap):
+    # sample_anisotropic (probes of all levels in one pass, in chunks) and its literal form
+    # (every slot, level by level) agree bit for bit, on inputs that reach every branch
+    s, t, *d = _hard_anisotropic_queries(600, 21)
+    cases = [dict(), dict(mip_filter="nearest"), dict(spec="vulkan", max_anisotropy=5.5),
+             dict(bias=1.25, lod_min=0.5, lod_max=3.0), dict(bias=-2.0, max_anisotropy=1.0),
+             dict(lod_min=7.0), dict(border=[0.25, -0.5, 2.0])]
+    for kw in cases:
+        got = T.sample_anisotropic(pyr64, s, t, *d, wrap=wrap, **kw)
+        want = T.sample_anisotropic_literal(pyr64, s, t, *d, wrap=wrap, **kw)
+        assert got.shape == want.shape and got.tobytes() == want.tobytes(), kw
+
+
+def test_anisotropic_fast_equals_literal_on_odd_textures_and_large_batches():
+    # non-power-of-two levels (the mod path of the wrap), 1 and 2 channels (numpy sums 1
+    # channel pairwise), batches of several chunks, one query past a chunk alone (a line
+    # footprint with maxAniso 20000), and an empty batch
+    rng = np.random.default_rng(5)
+    cases = [(T.mip_pyramid(rng.normal(size=(37, 90, 3))), 3000, 16.0, "mirrored_repeat"),
+             (T.mip_pyramid(rng.random((48, 20))), 2500, 16.0, "repeat"),
+             (T.mip_pyramid(rng.random((16, 16, 2))), 200, 300.0, "clamp_to_edge")]
+    for pyr, n, ma, wrap in cases:
+        s, t, *d = _hard_anisotropic_queries(n, n)
+        by_n = np.argsort(T.anisotropy(*d, max_anisotropy=ma).n, kind="stable")  # chunks of smaller N first
+        args = [x[by_n].reshape(-1, 1) for x in (s, t, *d)]  # (n, 1) queries
+        got = T.sample_anisotropic(pyr, *args, max_anisotropy=ma, wrap=wrap)
+        want = T.sample_anisotropic_literal(pyr, *args, max_anisotropy=ma, wrap=wrap)
+        assert got.shape == want.shape and got.tobytes() == want.tobytes()
+    # 1000 queries of 12 probes (more than a chunk), then one of 16: the first chunk's
+    # largest N is 12, the batch's 16
+    pyr = T.mip_pyramid(rng.random((32, 32)))
+    s, t = rng.random(1001), rng.random(1001)
+    dudx = np.r_[np.full(1000, 12.0), 16.0] * rng.uniform(1.0, 3.0, 1001)
+    dvdy = dudx / np.r_[np.full(1000, 11.5), 16.0]
+    assert T.anisotropy(dudx, 0.0, 0.0, dvdy).n.tolist() == [12] * 1000 + [16]
+    got = T.sample_anisotropic(pyr, s, t, dudx, 0.0, 0.0, dvdy)
+    assert got.tobytes() == T.sample_anisotropic_literal(pyr, s, t, dudx, 0.0, 0.0, dvdy).tobytes()
+    pyr = T.mip_pyramid(rng.random((8, 8, 3)))
+    assert T.sample_anisotropic(pyr, [], [], [], [], [], []).shape == (0, 3)
+    line = ([0.3, 0.7, 0.1], [0.6, 0.2, 0.9], [40.0, 3.0, 0.0], 0.0, [0.0, 0.0, 1.0], [0.0, 0.5, 0.0])
+    assert int(T.anisotropy(*line[2:], max_anisotropy=20000.0).n[0]) == 20000  # a line: 20000 probes
+    for kw in (dict(), dict(max_anisotropy=20000.0)):
+        got, want = T.sample_anisotropic(pyr, *line, **kw), T.sample_anisotropic_literal(pyr, *line, **kw)
+        assert got.tobytes() == want.tobytes()
 
 
 # -------------------------------------------------------------------------- ripmaps
