@@ -1,7 +1,7 @@
 """Print docs/BENCHMARKS.md's tables from pytest-benchmark JSON files.
 
     pytest tests/benchmarks/test_bench_renderers.py --benchmark-only --benchmark-json=bench.json
-    python tests/benchmarks/bench_table.py bench.json
+    python tests/benchmarks/bench_table.py bench.json [bench2.json ...]
     pytest tests/benchmarks/test_bench_scaling.py --benchmark-only --benchmark-json=scaling.json
     python tests/benchmarks/bench_table.py scaling.json
 
@@ -9,7 +9,8 @@ For the scaling file: per series (renderer x benchmark group) the median times a
 fitted exponent b of ``time ~ n^b`` (least squares of log time on log n) over all sizes
 and over the last two.
 
-Median ms per frame for each renderer and scene, the ratios oracle / pyrender and
+Median ms per frame for each renderer and scene (given several runs' files: the median
+of their medians, which a noisy neighbour's burst in one run moves less), the ratios oracle / pyrender and
 oracle / mitsuba from that one run, and their geometric means over the scenes both
 renderers of a ratio draw (a pair the benchmark skipped, a renderer lacking a capability
 the scene needs, is ``n/a``). ``harness ms``: what ``conformance run`` spends on one
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+import statistics
 import sys
 
 RENDERERS = ("oracle", "pyrender", "mitsuba")
@@ -32,13 +34,15 @@ def _k(n: int) -> str:
     return f"{n / 1000:.1f}k" if n >= 1000 else str(n)
 
 
-def table(doc: dict) -> str:
-    med: dict[tuple[str, str], float] = {}
+def table(*docs: dict) -> str:
+    runs: dict[tuple[str, str], list[float]] = {}
     info: dict[str, dict] = {}
-    for b in doc["benchmarks"]:
-        e = b["extra_info"]
-        med[(e["scene"], e["renderer"])] = b["stats"]["median"]
-        info[e["scene"]] = e
+    for doc in docs:
+        for b in doc["benchmarks"]:
+            e = b["extra_info"]
+            runs.setdefault((e["scene"], e["renderer"]), []).append(b["stats"]["median"])
+            info[e["scene"]] = e
+    med = {k: statistics.median(v) for k, v in runs.items()}
     scenes = sorted(info, key=lambda s: (s.endswith("@512"), s))
     rows = ["| scene | pixels | triangles | oracle ms | pyrender ms | mitsuba ms | oracle / pyrender | "
             "oracle / mitsuba | oracle / fastest | harness ms: oracle / pyrender / mitsuba |",
@@ -76,8 +80,9 @@ def table(doc: dict) -> str:
             + (": " + ", ".join(f"{s} {q:.1f}x" for q, s in over) if over else "") + "\n")
     for what, key in (("one frame of every scene it draws", ""), ("the harness around each of those pairs", "harness ")):
         for r in RENDERERS:
-            tot = sum(t for (s, rr), t in med.items() if rr == key + r and not s.endswith("@512"))
-            out += f"{what}: {r} {tot:.2f} s\n"
+            ts = [t for (s, rr), t in med.items() if rr == key + r and not s.endswith("@512")]
+            if ts:
+                out += f"{what}: {r} {sum(ts):.2f} s\n"
     return out
 
 
@@ -104,9 +109,13 @@ def scaling(doc: dict) -> str:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 2:
-        sys.exit("usage: python tests/benchmarks/bench_table.py bench.json")
-    with open(sys.argv[1]) as f:
-        doc = json.load(f)
-    scaled = all(b["group"].startswith("scaling:") for b in doc["benchmarks"])
-    print(scaling(doc) if scaled else table(doc), end="")
+    if len(sys.argv) < 2:
+        sys.exit("usage: python tests/benchmarks/bench_table.py bench.json [bench2.json ...]")
+    docs = []
+    for path in sys.argv[1:]:
+        with open(path) as f:
+            docs.append(json.load(f))
+    scaled = all(b["group"].startswith("scaling:") for d in docs for b in d["benchmarks"])
+    if scaled and len(docs) > 1:
+        sys.exit("bench_table.py: one scaling file at a time")
+    print(scaling(docs[0]) if scaled else table(*docs), end="")
