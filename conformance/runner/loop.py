@@ -35,6 +35,7 @@ import os
 import platform
 import signal
 import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -253,6 +254,15 @@ def _load_done(out: Path, cfg: dict, scenes: list[SceneFile]) -> tuple[str, byte
     return meta["run_id"], key, kept
 
 
+def _note(stream, text: str) -> None:
+    """One line of what the run is doing before its first pair (start-up takes seconds)."""
+    try:
+        stream.write(text + "\n")
+        stream.flush()
+    except (OSError, ValueError):
+        pass  # a closed or broken stream costs the run nothing
+
+
 def run(scenes: list[SceneFile], renderers: list[str], out: Path, jobs: int = 1,
         timeout: float = DEFAULT_TIMEOUT_S, progress_stream=None, resume: bool = False,
         executor: Executor | None = None, retries: int = 0, expectations=None,
@@ -292,7 +302,10 @@ def _run_locked(scenes, renderers, out, jobs, timeout, progress_stream, resume, 
     else:
         run_id, done_recs = record.new_run_id(), []
         key = record.make_key(run_id)
+    stream = progress_stream or sys.stderr
+    _note(stream, f"starting {len(renderers)} renderer(s): {', '.join(renderers)}")
     started = _probe(renderers, out)
+    _note(stream, f"reading the references of {len(scenes)} scene(s)")
     refs: dict[str, tuple[Frame, str]] = {}
     for sf in scenes:
         refs[sf.name] = reference(sf, timeout)

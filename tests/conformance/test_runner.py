@@ -1,5 +1,6 @@
 """The runner and CLI: verdicts, isolation from faulty candidates, exit codes, report."""
 
+import io
 import json
 
 import numpy as np
@@ -32,6 +33,16 @@ def test_oracle_passes_against_goldens_and_streams_results(scenes, tmp_path):
         for th in line["thresholds"].values():
             assert th["source"]
     assert meta["renderers"]["oracle"]["available"]
+
+
+def test_the_start_up_says_what_it_waits_for(scenes, tmp_path):
+    """Starting the renderers and reading the references take seconds before the first
+    pair: each has its line, before the pairs' lines."""
+    stream = io.StringIO()
+    runner.run(scenes, ["oracle"], tmp_path, progress_stream=stream)
+    lines = stream.getvalue().splitlines()
+    assert lines[:2] == ["starting 1 renderer(s): oracle", "reading the references of 2 scene(s)"]
+    assert len(lines) == 4 and all(x.startswith("[") for x in lines[2:])
 
 
 def test_faulty_candidates_get_error_and_the_run_goes_on(scenes, tmp_path):
