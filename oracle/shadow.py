@@ -767,6 +767,7 @@ class ShadowRayGrid:
     def __init__(self, triangles: Array, kind: str, light: Array) -> None:
         self.kind, self.light = kind, light
         self.ntri = len(triangles)
+        self.spheres = TriangleSpheres(triangles, light if kind == "point" else np.zeros(3))
         self.side = int(min(256, max(1, np.ceil(2.0 * np.sqrt(self.ntri)))))
         if kind == "directional":
             d = light / np.linalg.norm(light)
@@ -858,6 +859,89 @@ class ShadowRayGrid:
         return ri, ti
 
 
+class TriangleSpheres:
+    """A per-pair test that the watertight test cannot hit: the ray's line passes far from
+    the triangle's bounding sphere, and not so close to parallel to its plane that
+    rounding could make the edge functions agree.
+
+    Per triangle: centre ``c = (A + B + C) / 3``, radius ``R = max_k |V_k - c|``, area
+    vector ``a = (B - A) x (C - A) / 2`` (length the area, along the normal). The pair
+    (ray o + t d, triangle) is ruled out when the distance from c to the ray's line,
+    ``dist = |(c - o) x d| / |d|``, exceeds
+
+        ``R + M + G |d| / |a . d|``,  ``M = 1e-7 (1 + S)``,  ``G = 1e-10 (1 + S)^3``,
+
+    S the largest coordinate of the triangles, the light and the origins. For one common
+    direction (a directional light) ``(c - o) x d = c x d - o x d``: per triangle and per
+    ray, and the bound per triangle.
+
+    Why no hit is ruled out (u = 2^-53; vertices relative to o, their sheared 2-D
+    images at most ``D <= 11 S`` from the origin): each edge function :func:`_woop_core`
+    computes has the sign of the exact one of the computed sheared vertices up to ``u
+    D^2``, so a reported hit puts the origin at barycentrics ``>= -u D^2 / (2 A2)``,
+    within ``3 u D^3 / A2`` of that 2-D triangle, A2 its area ``>= |a . d| / |d|`` (the
+    projection along d onto the plane ``kz = 0`` divides areas by ``|d_kz| / |d| <= 1``);
+    ``3 u D^3 / A2 < 4.5e-13 S^3 |d| / |a . d| < G |d| / |a . d|``. The computed vertices
+    and shear are within a few ``u D`` of the exact ones, and rounding in dist within a
+    few ``u S`` (<< M); a line's distance to a point is at most the 2-D distance of the
+    point's sheared image. Near-parallel pairs (``|a . d|`` within rounding of 0, where a
+    ray in the plane of a triangle can "hit" it far outside, e.g. tilted floors) get a
+    bound beyond any distance (or inf) and are never ruled out, nor are degenerate
+    triangles (``a = 0``). The ShadowRayGrid rules pairs out before this test (its own
+    margins); this test only removes pairs from its lists.
+    """
+
+    def __init__(self, triangles: Array, light: Array) -> None:
+        c = triangles.mean(axis=1)
+        a = 0.5 * np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+        self.centre = [np.ascontiguousarray(c[:, k]) for k in range(3)]  # columns: 1-D gathers
+        self.area = [np.ascontiguousarray(a[:, k]) for k in range(3)]
+        self.radius = np.max(np.linalg.norm(triangles - c[:, None, :], axis=2), axis=1)
+        self.scale = max(float(np.max(np.abs(triangles))), float(np.max(np.abs(light))))
+
+    def rays(self, o: Array, d: Array) -> tuple:
+        """What :meth:`may_hit` needs of the rays (o, d) (N >= 1, 3): ``M``, ``G max|d|``
+        (for ``|d|`` in the bound) and per ray the columns of d and ``|d|^2``; or, when
+        all rays share one direction d (a directional light), per ray ``o x d`` and per
+        triangle ``c x d`` and ``(R + M + G |d| / |a . d|)^2 |d|^2``. Huge coordinates
+        make G inf: nothing is ruled out."""
+        s = np.float64(1.0 + max(self.scale, float(np.max(np.abs(o)))))
+        dd = np.einsum("ij,ij->i", d, d)
+        with np.errstate(over="ignore"):
+            m, g = 1e-7 * s, 1e-10 * s**3 * np.sqrt(np.max(dd))
+        if np.all(d == d[0]):
+            d0 = d[0]
+            c = np.stack(self.centre, axis=1)
+            a = np.stack(self.area, axis=1)
+            with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+                reach = self.radius + m + g / np.abs(a @ d0)
+            mc = np.cross(c, d0)
+            return ("parallel", _columns(np.cross(o, d0)), _columns(mc), reach * reach * (d0 @ d0))
+        return ("general", m, g, _columns(d), dd)
+
+    def may_hit(self, rays: tuple, o: list[Array], ri: NDArray[np.int64], ti: NDArray[np.int64]) -> Bool:
+        """False for the (ray ri, triangle ti) pairs that cannot hit (see the class); ``rays``
+        from :meth:`rays`, ``o`` the columns of the origins."""
+        if rays[0] == "parallel":
+            _, mo, mc, reach2_dd = rays  # (c - o) x d = c x d - o x d
+            with np.errstate(over="ignore", invalid="ignore"):
+                ux, uy, uz = (mck[ti] - mok[ri] for mck, mok in zip(mc, mo, strict=True))
+                return ~(ux * ux + uy * uy + uz * uz > reach2_dd[ti])  # NaN: kept
+        _, m, g, d, dd = rays
+        rx, ry, rz = (ck[ti] - ok[ri] for ck, ok in zip(self.centre, o, strict=True))
+        dx, dy, dz = (dk[ri] for dk in d)
+        ax, ay, az = (ak[ti] for ak in self.area)
+        ux, uy, uz = ry * dz - rz * dy, rz * dx - rx * dz, rx * dy - ry * dx  # (c - o) x d
+        with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+            reach = self.radius[ti] + m + g / np.abs(ax * dx + ay * dy + az * dz)
+            return ~(ux * ux + uy * uy + uz * uz > reach * reach * dd[ri])  # NaN: kept
+
+
+def _columns(x: Array) -> list[Array]:
+    """The columns of x (n, 3) as contiguous arrays (fast 1-D gathers, the same values)."""
+    return [np.ascontiguousarray(x[:, k]) for k in range(3)]
+
+
 _GRIDS: dict[tuple, ShadowRayGrid] = {}
 
 
@@ -873,40 +957,50 @@ def _grid(tris: Array, kind: str, light: Array) -> ShadowRayGrid:
 
 
 def _any_hit(o: Array, d: Array, tris: Array, kind: str, light: Array, t_min: float,
-             t_max: Array, chunk: int = 1 << 15) -> Bool:
+             t_max: Array, chunk: int = 1 << 15, pairs: int = 1 << 13) -> Bool:
     """Whether each ray (o, d) hits a triangle with t in (t_min, t_max[ray]): the
-    watertight test on the pairs :class:`ShadowRayGrid` cannot rule out, rays in chunks
-    (memory bounded by the chunk's pairs)."""
-    if len(tris) == 0:
+    watertight test on the pairs :class:`ShadowRayGrid` lists and
+    :meth:`TriangleSpheres.may_hit` keeps, rays in chunks (memory bounded by the chunk's
+    pairs), their pairs in runs of ``pairs`` (the temporaries stay in cache)."""
+    if len(tris) == 0 or len(o) == 0:
         return np.zeros(len(o), dtype=bool)
     grid = _grid(tris, kind, light)
     kx, ky, kz, sx, sy, sz = _axes(d)
     cls = kz * 2 + (kx == (kz + 2) % 3)  # the ray's (kx, ky, kz): 6 classes
+    # coordinates gathered one axis at a time from contiguous columns (the same values)
+    vert = [[np.ascontiguousarray(tris[:, k, a]) for a in range(3)] for k in range(3)]
+    oc = _columns(o)
+    rays = grid.spheres.rays(o, d)
     out = np.zeros(len(o), dtype=bool)
     for s0 in range(0, len(o), chunk):
-        ri, ti = grid.candidates(o[s0:s0 + chunk])
-        ri = ri + s0
-        cr = cls[ri]
-        present = np.flatnonzero(np.bincount(cr, minlength=6))
-        for c in present:
-            sel = None if len(present) == 1 else cr == c
-            r, t = (ri, ti) if sel is None else (ri[sel], ti[sel])
-            axes = [int(kx[r[0]]), int(ky[r[0]]), int(kz[r[0]])]
-            # coordinates gathered one axis at a time from contiguous columns (the same values)
-            vert = [[np.ascontiguousarray(tris[:, k, a]) for a in axes] for k in range(3)]
-            ox, oy, oz = (o[:, a][r] for a in axes)
-            # the sheared z = t of each vertex: Woop's t is their convex combination, so a
-            # pair whose three are all <= t_min (or >= t_max) cannot hit (to 1e-12 of max |z|)
-            szr, tmr = sz[r], t_max[r]
-            vz = [vert[k][2][t] - oz for k in range(3)]
-            z = [szr * v for v in vz]
-            zmax, zmin = np.maximum(np.maximum(z[0], z[1]), z[2]), np.minimum(np.minimum(z[0], z[1]), z[2])
-            mag = 1e-12 * np.maximum(np.abs(zmax), np.abs(zmin))
-            keep = np.flatnonzero((zmax + mag > t_min) & (zmin - mag < tmr))
-            r, t, ox, oy = r[keep], t[keep], ox[keep], oy[keep]
-            rel = [(vert[k][0][t] - ox, vert[k][1][t] - oy, vz[k][keep]) for k in range(3)]
-            hit, _ = _woop_core(rel, sx[r], sy[r], szr[keep], t_min, tmr[keep])
-            out[r[hit]] = True
+        ri_all, ti_all = grid.candidates(o[s0:s0 + chunk])
+        ri_all = ri_all + s0
+        for p0 in range(0, len(ri_all), pairs):
+            ri, ti = ri_all[p0:p0 + pairs], ti_all[p0:p0 + pairs]
+            near = np.flatnonzero(grid.spheres.may_hit(rays, oc, ri, ti))
+            ri, ti = ri[near], ti[near]
+            if len(ri) == 0:
+                continue
+            cr = cls[ri]
+            present = np.flatnonzero(np.bincount(cr, minlength=6))
+            for c in present:
+                sel = None if len(present) == 1 else cr == c
+                r, t = (ri, ti) if sel is None else (ri[sel], ti[sel])
+                axes = [int(kx[r[0]]), int(ky[r[0]]), int(kz[r[0]])]
+                vx, vy, vzc = ([vert[k][a] for k in range(3)] for a in axes)
+                ox, oy, oz = (oc[a][r] for a in axes)
+                # the sheared z = t of each vertex: Woop's t is their convex combination, so a
+                # pair whose three are all <= t_min (or >= t_max) cannot hit (to 1e-12 of max |z|)
+                szr, tmr = sz[r], t_max[r]
+                vz = [vzc[k][t] - oz for k in range(3)]
+                z = [szr * v for v in vz]
+                zmax, zmin = np.maximum(np.maximum(z[0], z[1]), z[2]), np.minimum(np.minimum(z[0], z[1]), z[2])
+                mag = 1e-12 * np.maximum(np.abs(zmax), np.abs(zmin))
+                keep = np.flatnonzero((zmax + mag > t_min) & (zmin - mag < tmr))
+                r, t, ox, oy = r[keep], t[keep], ox[keep], oy[keep]
+                rel = [(vx[k][t] - ox, vy[k][t] - oy, vz[k][keep]) for k in range(3)]
+                hit, _ = _woop_core(rel, sx[r], sy[r], szr[keep], t_min, tmr[keep])
+                out[r[hit]] = True
     return out
 
 
@@ -951,7 +1045,9 @@ def ray_visible(
 
     The same rays and the same watertight test as :func:`ray_visible_literal` (every ray
     against every triangle), evaluated only on the (ray, triangle) pairs a
-    :class:`ShadowRayGrid` cannot rule out: the same visibility, bit for bit (tested,
+    :class:`ShadowRayGrid` cannot rule out and :class:`TriangleSpheres` keeps (the ray's
+    line near the triangle's bounding sphere, or nearly parallel to its plane): the
+    same visibility, bit for bit (tested,
     ties and grazing rays included), in time about proportional to the rays and the
     triangles in their grid cells instead of rays x triangles.
     """

@@ -507,3 +507,49 @@ def test_grid_candidates_contain_every_hit_pair(kind):
     assert hit.sum() > 100
     assert not np.any(hit & ~cand)  # every hit pair is a candidate
     assert cand.sum() < 0.2 * cand.size  # and the grid rules out most pairs
+
+
+def _tilted_sheet_slivers_and_specks(rng, n=6):
+    """A flat jittered-free sheet in a random plane (u, v its in-plane axes), slivers
+    (an edge of 1e-12 or a width of 1e-9) and 1e-6 specks far out: the inputs where
+    rounding decides the watertight test."""
+    u, v = np.linalg.qr(rng.normal(size=(3, 3)))[0][:, :2].T
+    base = rng.uniform(-1, 1, 3)
+    _, flat = grid_mesh(n, lambda rng, s: np.zeros(s), seed=int(rng.integers(1 << 30)))
+    sheet = base + 0.4 * (flat[..., :1] * u + flat[..., 1:2] * v)
+    rot = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    slivers = rng.uniform(-2, 2, (20, 1, 3)) + np.array([[0, 0, 0], [1, 0, 0], [2, 1e-12, 0]]) @ rot
+    slivers[10:, 2] += 1e-9 * rng.normal(size=(10, 3))
+    specks = rng.uniform(-20, 20, (20, 1, 3)) + 1e-6 * rng.normal(size=(20, 3, 3))
+    return np.concatenate([sheet, slivers, specks]), base, u, v
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_sphere_test_keeps_every_hit_pair_on_hard_inputs(seed):
+    """TriangleSpheres.may_hit rules out no (ray, triangle) pair the watertight test hits:
+    rays in the sheet's plane through its vertices and edges (where the literal test's
+    hits are rounding: its G term keeps them), 1e-13 off the plane, along a sliver,
+    random ones; both kinds of light."""
+    rng = np.random.default_rng(seed)
+    tris, base, u, v = _tilted_sheet_slivers_and_specks(rng)
+    n_up = np.cross(u, v)
+    on = base + 0.4 * rng.integers(0, 7, (300, 1)) * u + rng.uniform(-0.5, 3, (300, 1)) * v
+    p = np.concatenate([on - 3 * u, on + 1e-13 * rng.normal(size=(300, 3)), rng.uniform(-3, 3, (300, 3))])
+    lights = {
+        "directional": [-u, -(u + 1e-14 * n_up), rng.normal(size=3), tris[0, 0] - tris[85, 1]],
+        "point": [base + 5 * u, base + 5 * u + 1e-13 * n_up, tris[82, 0] + 3 * (tris[82, 1] - tris[82, 0]),
+                  rng.uniform(-3, 3, 3)],
+    }
+    ri, ti = np.nonzero(np.ones((len(p), len(tris)), dtype=bool))
+    culled = hits = 0
+    for kind, ls in lights.items():
+        for light in ls:
+            _, o, d, t_max, off = sh._shadow_rays(p, light, kind, 1e-6)
+            hit, t = sh.ray_triangle_hits(o, d, tris, t_min=off)
+            hit &= t < t_max[:, None]
+            spheres = sh.TriangleSpheres(tris, np.asarray(light, float) if kind == "point" else np.zeros(3))
+            keep = spheres.may_hit(spheres.rays(o, d), sh._columns(o), ri, ti).reshape(hit.shape)
+            assert not np.any(hit & ~keep)  # every hit pair is kept
+            hits, culled = hits + hit.sum(), culled + np.sum(~keep)
+    assert hits > 500
+    assert culled > 0.25 * 8 * ri.size  # and many are ruled out (not the grazing ones)
