@@ -654,6 +654,14 @@ def ray_triangle_hits(
     no gaps. Hit when U, V, W have one sign and ``det = U + V + W != 0``;
     ``t = (U A_z + V B_z + W C_z) / det`` must lie in ``(t_min, t_max)``.
 
+    Edge-on rule (beyond the paper): ``det = 0`` is tested as ``|det| <= EDGE_ON_RTOL
+    (m_A m_B + m_B m_C + m_C m_A)``, ``m_K = |K_kx| + |K_ky| + (|S_x| + |S_y|) |K_kz|`` for the
+    vertices relative to the origin (a bound of the rounding of ``det``). A ray in the
+    triangle's plane projects the triangle onto a line through its own origin, so U, V
+    and W are all rounding noise of either sign (the shear and the products round), and
+    their signs, not geometry, would decide a hit anywhere along the plane; such a
+    zero-area occluder is a miss on every machine.
+
     Tie rule (hard case 10, beyond the paper, which allows double hits on edges): a zero
     edge function is decided by a symbolic perturbation of the ray's 2-D position by
     ``(eps, eps^2)``: the edge (e.g. ``U`` with ``e = s (B - C)``, s = sign(det)) counts as
@@ -702,6 +710,14 @@ def _axes(d: Array) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.in
     return kx, ky, kz, dkx / dkz, dky / dkz, 1.0 / dkz
 
 
+#: A (ray, triangle) pair is edge-on, and a miss, when ``|det| <= EDGE_ON_RTOL (m_A m_B +
+#: m_B m_C + m_C m_A)`` (64 float64 eps), ``m_K = |K_kx| + |K_ky| + (|S_x| + |S_y|) |K_kz|``
+#: for the vertices relative to the origin: a bound of the rounding of U + V + W (the shear's
+#: and the products'), under which their signs are noise (exactly, det = 0: the paper's
+#: miss; hard case 20). Only triangles within about 1e-14 rad of the ray's plane are affected.
+EDGE_ON_RTOL = 64 * float(np.finfo(np.float64).eps)
+
+
 def _woop_core(rel: list[tuple[Array, Array, Array]], sx: Array, sy: Array, sz: Array,
                t_min: float, t_max: float | Array) -> tuple[Bool, Array]:
     """The watertight test from the vertices relative to the ray origin, ``rel[k] =
@@ -717,8 +733,12 @@ def _woop_core(rel: list[tuple[Array, Array, Array]], sx: Array, sy: Array, sz: 
     w = bx * ay - by * ax
     det = u + v + w
     s = np.where(det < 0, -1.0, 1.0)
+    # edge-on: det within rounding of 0 (the ray lies in the triangle's plane); m_k bounds
+    # |V_x| + |V_y| of a sheared vertex by its terms before the shear rounds them
+    ssh = np.abs(sx) + np.abs(sy)
+    ma, mb, mc = (np.abs(vx) + np.abs(vy) + ssh * np.abs(vz) for vx, vy, vz in rel)
     inside = (
-        (det != 0)
+        (np.abs(det) > EDGE_ON_RTOL * (ma * mb + mb * mc + mc * ma))
         & _edge_ok(s * u, bx - cx, by - cy, s)
         & _edge_ok(s * v, cx - ax, cy - ay, s)
         & _edge_ok(s * w, ax - bx, ay - by, s)
@@ -757,8 +777,10 @@ class ShadowRayGrid:
     tested against every triangle. :meth:`candidates` returns the (ray, triangle) pairs of the ray's cell.
 
     Why no hit is skipped: when the watertight test reports a hit, the ray's line passes
-    within a few ulps of the triangle's coordinates (the computed edge functions are
-    exact for vertices perturbed by that much), far less than the margins (``1e-7 (1 +
+    within a few ulps of the triangle's coordinates (a reported hit has a ``det`` above
+    its rounding bound, the edge-on rule of :func:`ray_triangle_hits`, so at most two of
+    U, V, W are rounding noise: the origin is near an edge or a vertex of the sheared
+    triangle, or inside it), far less than the margins (``1e-7 (1 +
     max |coordinate|)`` in world units, ``1e-6 (1 + |q|)`` on a cube face), so the line's
     point lies in the triangle's grown box; and cell indices are monotone in the
     coordinate, so a point inside a box falls in one of the box's cells.
@@ -885,8 +907,8 @@ class TriangleSpheres:
     and shear are within a few ``u D`` of the exact ones, and rounding in dist within a
     few ``u S`` (<< M); a line's distance to a point is at most the 2-D distance of the
     point's sheared image. Near-parallel pairs (``|a . d|`` within rounding of 0, where a
-    ray in the plane of a triangle can "hit" it far outside, e.g. tilted floors) get a
-    bound beyond any distance (or inf) and are never ruled out, nor are degenerate
+    ray in the plane of a triangle could "hit" it far outside but for the edge-on rule of
+    :func:`ray_triangle_hits`) get a bound beyond any distance (or inf) and are never ruled out, nor are degenerate
     triangles (``a = 0``). The ShadowRayGrid rules pairs out before this test (its own
     margins); this test only removes pairs from its lists.
     """

@@ -527,9 +527,9 @@ def _tilted_sheet_slivers_and_specks(rng, n=6):
 @pytest.mark.parametrize("seed", range(6))
 def test_sphere_test_keeps_every_hit_pair_on_hard_inputs(seed):
     """TriangleSpheres.may_hit rules out no (ray, triangle) pair the watertight test hits:
-    rays in the sheet's plane through its vertices and edges (where the literal test's
-    hits are rounding: its G term keeps them), 1e-13 off the plane, along a sliver,
-    random ones; both kinds of light."""
+    rays in the sheet's plane through its vertices and edges (edge-on pairs, misses by
+    rule; its G term keeps them anyway), 1e-13 off the plane, along a sliver, random ones;
+    both kinds of light."""
     rng = np.random.default_rng(seed)
     tris, base, u, v = _tilted_sheet_slivers_and_specks(rng)
     n_up = np.cross(u, v)
@@ -551,5 +551,31 @@ def test_sphere_test_keeps_every_hit_pair_on_hard_inputs(seed):
             keep = spheres.may_hit(spheres.rays(o, d), sh._columns(o), ri, ti).reshape(hit.shape)
             assert not np.any(hit & ~keep)  # every hit pair is kept
             hits, culled = hits + hit.sum(), culled + np.sum(~keep)
-    assert hits > 500
+    assert hits > 20
     assert culled > 0.25 * 8 * ri.size  # and many are ruled out (not the grazing ones)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_a_ray_in_a_triangles_plane_misses_it(seed):
+    """The edge-on rule: rays lying in the plane of a tilted triangle (random plane; in-plane
+    origins outside the triangle, in-plane directions) never hit it, in the all-pairs and
+    the candidate-pair forms alike, where an exact ``det != 0`` test let the rounding of
+    the shear decide; a ray crossing the plane at 1e-9 rad through the triangle's inside
+    still hits it, at its crossing."""
+    rng = np.random.default_rng(seed)
+    u, v = np.linalg.qr(rng.normal(size=(3, 3)))[0][:, :2].T
+    n = np.cross(u, v)
+    base = rng.uniform(-1, 1, 3)
+    tri = base + np.array([[0.0, 0.0], [1.0, 0.1], [0.3, 0.9]]) @ np.stack([u, v])
+    ang = rng.uniform(0, 2 * np.pi, 2000)
+    o = base + (rng.uniform(1.5, 3.0, 2000)[:, None] * np.stack([np.cos(ang), np.sin(ang)], 1)) @ np.stack([u, v])
+    towards = rng.uniform(-1, 1, (2000, 2)) @ np.stack([u, v])
+    hit, _ = sh.ray_triangle_hits(o, towards, tri[None])
+    assert not hit.any()
+    light = o[0] + 5 * towards[0]
+    assert np.array_equal(sh.ray_visible(o[:1], light, tri[None], kind="point"),
+                          sh.ray_visible_literal(o[:1], light, tri[None], kind="point"))
+    inside = base + np.array([0.45, 0.35]) @ np.stack([u, v])
+    d = (u + 0.3 * v) / np.linalg.norm(u + 0.3 * v) + 1e-9 * n
+    hit, t = sh.ray_triangle_hits(inside - d, d, tri[None])
+    assert hit.all() and abs(t[0, 0] - 1.0) < 1e-6
