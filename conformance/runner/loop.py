@@ -22,7 +22,8 @@ timeout the next pair restarts it, as before), at most one at a time. A retry wa
 the render sent ahead and keeps its answer for its own pair, then re-renders on the same
 worker: the overlap stays for ``--retries`` runs, at the price of the retry coming after
 the next scene's render instead of right after the failed one. A stopped run drops the
-render in flight (:meth:`Worker.stop`).
+render in flight (:meth:`Worker.stop`). A renderer beyond the first ``jobs`` has its worker
+started at the run's start, while it waits for a thread (a stopped run kills it).
 """
 
 from __future__ import annotations
@@ -389,23 +390,38 @@ def _probe(renderers: list[str], out: Path | None = None) -> dict[str, Worker]:
 
 
 def _run_local(st: _State, started: dict, renderers, todo, done, infos, jobs, pair_args) -> None:
-    with ThreadPoolExecutor(max_workers=max(1, jobs)) as ex:
-        futs = [ex.submit(_one_renderer, st, started, s, todo, done, infos, pair_args) for s in renderers]
-        try:
-            for f in futs:
-                f.result()
-        except BaseException:
-            st.stop.set()
-            _kill_all(list(st.workers) + list(started.values()))
-            raise
+    n = max(1, jobs)
+    # a renderer that waits for a free thread gets its worker started meanwhile (Mitsuba's
+    # start-up takes seconds), in a thread of its own; its renderer's thread takes it over
+    waiting = [s for s in renderers[n:] if s not in started]
+    pre_ex = ThreadPoolExecutor(max_workers=max(1, len(waiting)), thread_name_prefix="start worker")
+    ahead = {s: pre_ex.submit(start_worker, s, pair_args[1]) for s in waiting}
+    try:
+        with ThreadPoolExecutor(max_workers=n) as ex:
+            futs = [ex.submit(_one_renderer, st, started, s, todo, done, infos, pair_args, ahead) for s in renderers]
+            try:
+                for f in futs:
+                    f.result()
+            except BaseException:
+                st.stop.set()
+                _kill_all(list(st.workers) + list(started.values()))
+                raise
+    finally:
+        pre_ex.shutdown(wait=True)
+        for f in list(ahead.values()):  # started ahead, never taken over (a stopped run)
+            with contextlib.suppress(Exception):
+                f.result().kill()
 
 
-def _one_renderer(st: _State, started: dict, spec: str, todo, done, infos, pair_args) -> None:
+def _one_renderer(st: _State, started: dict, spec: str, todo, done, infos, pair_args,
+                  ahead: dict | None = None) -> None:
     """Every pair of one renderer, in order, on one worker, each next render sent before
-    the current frame is judged (see the module docstring)."""
+    the current frame is judged (see the module docstring); ``ahead``: futures of workers
+    started while this renderer waited for a thread."""
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})  # workers started here ignore Ctrl-C
     refs, out, timeout, expectations = pair_args[0], pair_args[1], pair_args[2], pair_args[4]
-    w = started.pop(spec, None) or start_worker(spec, out)
+    fut = (ahead or {}).pop(spec, None)
+    w = started.pop(spec, None) or (fut.result() if fut is not None else None) or start_worker(spec, out)
     st.workers.append(w)
     infos[spec] = worker_info(w)
     cfg = config_hash(infos[spec])

@@ -180,3 +180,43 @@ def test_an_interrupted_run_leaves_no_render_in_flight(trace, tmp_path):
     (w,) = trace.workers
     assert w.proc is None and w.rfd == w.wfd == -1 and w.tmp is None
     assert (tmp_path / "results.jsonl").read_text() == ""
+
+
+@pytest.fixture
+def starts(monkeypatch):
+    """Workers the run loop starts, with when each start began: ``[(spec, t, worker)]``."""
+    from conformance.runner import loop
+
+    got: list = []
+    real = loop.start_worker
+
+    def start_worker(spec, out=None):
+        t = time.perf_counter()
+        w = real(spec, out)
+        got.append((spec, t, w))
+        return w
+
+    monkeypatch.setattr(loop, "start_worker", start_worker)
+    return got
+
+
+def test_a_renderer_waiting_for_a_thread_has_its_worker_started_meanwhile(trace, starts, tmp_path):
+    """--jobs 1, two built-in renderers: the second's worker starts while the first still
+    renders and judges (its start-up is off the run's path), and renders as usual."""
+    trace.slow = {THREE[1]: 0.5}
+    res, _ = runner.run(select_scenes(THREE[:2]), ["oracle", "pyrender"], tmp_path, jobs=1, timeout=60)
+    assert [(r.renderer, r.verdict) for r in res] == [("oracle", "pass"), ("pyrender", "pass")] * 2
+    assert [s for s, _, _ in starts] in (["oracle", "pyrender"], ["pyrender", "oracle"])
+    t_pyrender = next(t for s, t, _ in starts if s == "pyrender")
+    judged_oracle = [t for w, r, s, t in trace.events if w == "judged" and r == "oracle"]
+    assert t_pyrender < judged_oracle[-1]  # started before the oracle's last frame was judged
+    assert len(starts) == 2  # one worker each: the one started ahead was the one used
+
+
+def test_an_interrupted_run_kills_the_worker_started_ahead(trace, starts, tmp_path):
+    trace.fail = {THREE[1]: KeyboardInterrupt()}
+    with pytest.raises(KeyboardInterrupt):
+        runner.run(select_scenes(THREE[:2]), ["oracle", "pyrender"], tmp_path, jobs=1, timeout=60)
+    assert sorted(s for s, _, _ in starts) == ["oracle", "pyrender"]
+    assert all(w.proc is None and w.tmp is None for _, _, w in starts)  # none left running
+    assert not [t for t in threading.enumerate() if t.name.startswith(("render ", "start worker"))]
