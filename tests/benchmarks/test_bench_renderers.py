@@ -34,17 +34,23 @@ def _scene(name: str):
     return at_size(sc, int(px)) if px else sc
 
 
+def _drawing(pool, spec: str, scene):
+    """The session's renderer ``spec`` (unavailable: a failure under CONFORMANCE_STRICT);
+    a pair whose scene needs a capability it lacks is the runner's ``n/a``, not timed."""
+    r, ok, why = pool.get(spec)
+    if not ok:
+        require(False, f"{spec} unavailable: {why}")
+    missing = [c for c in scene.requires if c not in r.capabilities] if spec != "oracle" else []
+    if missing:
+        pytest.skip(f"n/a: {spec} lacks {', '.join(missing)}")
+    return r
+
+
 @pytest.mark.parametrize("scene_name", SCENES)
 @pytest.mark.parametrize("spec", RENDERERS)
 def test_render(benchmark, renderers, spec, scene_name):  # noqa: F811 - the fixture
-    r, ok, why = renderers.get(spec)
-    if not ok:
-        require(False, f"{spec} unavailable: {why}")
     scene = _scene(scene_name)
-    if spec != "oracle":
-        missing = [c for c in scene.requires if c not in r.capabilities]
-        if missing:
-            pytest.skip(f"n/a: {spec} lacks {', '.join(missing)}")
+    r = _drawing(renderers, spec, scene)
     benchmark.group = f"render: {scene_name}"
     benchmark.extra_info.update(renderer=spec, scene=scene_name, pixels=scene.width * scene.height,
                                 triangles=sum(len(m.indices) for m in scene.meshes))
@@ -55,13 +61,8 @@ def test_render(benchmark, renderers, spec, scene_name):  # noqa: F811 - the fix
 @pytest.mark.parametrize("scene_name", scene_names())
 @pytest.mark.parametrize("spec", RENDERERS)
 def test_harness(benchmark, tmp_path, renderers, spec, scene_name):  # noqa: F811 - the fixture
-    r, ok, why = renderers.get(spec)
-    if not ok:
-        require(False, f"{spec} unavailable: {why}")
     sc = load_scene(scene_name).scene
-    missing = [c for c in sc.requires if c not in r.capabilities]
-    if missing:
-        pytest.skip(f"n/a: {spec} lacks {', '.join(missing)}")
+    r = _drawing(renderers, spec, sc)
     frame = r.render(sc)
     declared = conventions.of_renderer(r, spec)
 
