@@ -622,8 +622,14 @@ def test_sat_box_average_equals_the_direct_mean(w, h, data):
     x1 = data.draw(st.integers(x0 + 1, w))
     y0 = data.draw(st.integers(0, h - 1))
     y1 = data.draw(st.integers(y0 + 1, h))
-    np.testing.assert_allclose(T.sat_box_average(sat, x0, y0, x1, y1),
-                               img[y0:y1, x0:x1].mean(axis=(0, 1)), rtol=1e-12)
+    got = T.sat_box_average(sat, x0, y0, x1, y1)
+    want = img[y0:y1, x0:x1].mean(axis=(0, 1))
+    # the box sum adds four table entries, each a running sum of at most w h values in
+    # [0, 1): its rounding is at most w h eps of their sizes (hard case 18), an absolute
+    # bound, so a small mean next to large sums is within it, not within a relative 1e-12
+    corners = np.abs(sat[[y0, y0, y1, y1], [x0, x1, x0, x1]]).sum(axis=0)
+    tol = w * h * np.finfo(np.float64).eps * corners / ((x1 - x0) * (y1 - y0))
+    assert np.all(np.abs(got - want) <= tol + 4 * np.finfo(np.float64).eps * np.abs(want)), (got, want, tol)
 
 
 def test_sat_fractional_box_is_the_exact_integral():
